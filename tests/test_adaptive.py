@@ -82,6 +82,25 @@ def test_jump_flooding_equals_a_brute_force_distance_transform(glctx, shape, den
     assert jump_steps(23, 31) == [16, 8, 4, 2, 1, 2, 1]
 
 
+def test_bounded_jump_flooding_is_exact_within_its_reach(glctx):
+    # The feature falloff needs nearest seeds only up to its radius: fewer passes, same answer there.
+    from scipy import ndimage
+
+    shape, reach = (96, 80), 6.0
+    seeds = np.random.default_rng(3).random(shape) < 0.003
+    nearest = JumpFloodPass(glctx).nearest(seeds.astype(np.float32), 0.5, reach=reach)
+    y, x = np.mgrid[0:shape[0], 0:shape[1]]
+    found = nearest[..., 0] >= 0
+    d2 = (nearest[..., 0] - x) ** 2 + (nearest[..., 1] - y) ** 2
+    reference = ndimage.distance_transform_edt(~seeds)
+    within = reference <= reach
+    assert found[within].all() and (d2[within] == np.round(reference[within] ** 2)).all()
+    assert found.sum() < found.size                                  # far pixels were not reached
+    assert jump_steps(256, 256, reach) == [4, 2, 1, 2, 1] and jump_steps(256, 256) == [128, 64, 32, 16, 8, 4, 2, 1, 2, 1]
+    with pytest.raises(GlvolError, match="reach"):
+        jump_steps(8, 8, -1.0)
+
+
 def test_reconstruction_is_exact_for_affine_images_at_every_pattern_prefix(glctx):
     h, w = 33, 41   # 8k + 1: every cell of the pattern lies inside the image
     image = affine_image(h, w)
@@ -124,6 +143,39 @@ def test_reconstruction_hard_cases_odd_sizes_coarsest_level_only_and_nothing_tra
     one[10, 12] = STATE_TRACED
     np.testing.assert_allclose(recon.run(image, one), np.broadcast_to(image[10, 12], image.shape))
     assert not recon.run(image, np.full((h, w), STATE_UNTRACED)).any()     # nothing traced: 0
+
+
+def test_reconstruction_without_a_cell_takes_the_nearest_traced_pixel_near_or_far(glctx):
+    # Pixels that no complete cell covers take their nearest traced pixel: with the coarsest level
+    # traced, by a local search within COARSE_SPACING pixels, else (and beyond that) by jump
+    # flooding over the whole image, for the pixels counted in last_unresolved.
+    from scipy import ndimage
+
+    recon = ReconstructPass(glctx)
+    h, w = 40, 64
+    image = np.random.default_rng(5).random((h, w, 4)).astype(np.float32)
+    nearest = lambda state: image[tuple(ndimage.distance_transform_edt(state != STATE_TRACED, return_indices=True)[1])]
+    sparse = np.full((h, w), STATE_UNTRACED)
+    sparse[5, 9] = sparse[30, 50] = STATE_TRACED             # no cell anywhere is complete
+    np.testing.assert_array_equal(recon.run(image, sparse), nearest(sparse))
+    assert recon.last_unresolved == h * w - 2
+    # A thin object next to the background, the coarsest level traced: resolved locally.
+    levels = pattern_levels(h, w)
+    thin = np.full((h, w), STATE_BACKGROUND)
+    thin[:, 20:23] = STATE_UNTRACED                         # a 3-pixel column; coarse lattice at x = 16, 24
+    thin[:, 24] = np.where(levels[:, 24] == 0, STATE_TRACED, STATE_UNTRACED)
+    out = recon.run(image, thin)
+    assert recon.last_unresolved == 0
+    traced = image[:, 24][thin[:, 24] == STATE_TRACED]     # cells or nearest: values of the traced pixels
+    inside = out[:, 20:23].reshape(-1, 4)
+    assert np.all((inside >= traced.min(0) - 1e-6) & (inside <= traced.max(0) + 1e-6))
+    assert not out[thin == STATE_BACKGROUND].any()
+    # An island farther than 8 pixels from every traced pixel: jump flooding for its pixels only.
+    island = thin.copy()
+    island[18:21, 42:45] = STATE_UNTRACED                   # between coarse points, all background
+    out = recon.run(image, island)
+    assert recon.last_unresolved == 9
+    np.testing.assert_array_equal(out[18:21, 42:45], nearest(island)[18:21, 42:45])
 
 
 def test_bilinear_upscaling_baseline_keeps_affine_images_in_the_interior():

@@ -124,6 +124,40 @@ def test_hard_mode_with_a_budget_below_the_coarsest_level(setup):
     assert late["rays"] == 0 and late["over_budget"]
 
 
+class CoarseAwareClock(ModelClock):
+    """A reconstruction that costs ``sparse_ms`` when the coarsest level was not traced (the
+    nearest-traced fallback floods the whole image), ``COSTS["reconstruct"]`` when it was."""
+
+    def __init__(self, sparse_ms):
+        super().__init__(COSTS, RAY_MS, BATCH_MS)
+        self.sparse_ms, self.reconstruct_pass = sparse_ms, None
+
+    def charge(self, step, rays=0):
+        super().charge(step, rays)
+        if step == "reconstruct" and not self.reconstruct_pass.last_coarse_complete:
+            self.t_ms += self.sparse_ms - COSTS["reconstruct"]
+
+
+def test_hard_mode_traces_the_coarsest_level_first_when_that_buys_the_smaller_reserve(setup):
+    renderer, sampler, cameras, full = setup
+    clock = CoarseAwareClock(sparse_ms=20.0)
+    clock.reconstruct_pass = sampler.reconstruct_pass
+    scheduler = FrameScheduler(renderer, 20.0, "hard", sampler=sampler, clock=clock)
+    cal = scheduler.calibrate(cameras[0])
+    assert cal.reserve_ms == pytest.approx(1.25 * COSTS["reconstruct"]) and cal.sparse_reserve_ms == pytest.approx(25.0)
+    # 8 ms of fixed steps + 5 ms reserve leave 7 ms: the coarse level (~40 rays) and more fit; with the
+    # 25 ms reserve of a frame without it, nothing would.
+    coarse = (pattern_levels(SIZE, SIZE) == 0)
+    for camera in cameras[:2]:
+        image, stats = scheduler.frame(camera)
+        assert stats["frame_ms"] <= 20.0 and stats["rays"] > 0
+        assert scheduler._coarse_left(scheduler._view) == 0 and stats["reserve_ms"] == pytest.approx(5.0)
+        assert stats["rays"] > int((coarse & scheduler._view.eligible).sum())
+    # The thesis's order (priority alone) cannot promise the coarse level, so it plans with the larger reserve.
+    plain = FrameScheduler(renderer, 20.0, "hard", sampler=sampler, clock=clock, coarse_first=False)
+    assert plain.frame(cameras[0])[1]["rays"] == 0
+
+
 # ---- reactive mode (thesis 4.4) --------------------------------------------------------------
 
 

@@ -363,6 +363,22 @@ def test_suggestive_lines_on_sphere_and_torus(torus_lines):
     assert np.isin(fewer.faces, torus_lines.suggestive_contours(eye).faces).all()
 
 
+def test_view_dependent_lines_share_per_view_terms_and_follow_a_new_view(torus_lines):
+    # One extractor answers several views in turn; what it keeps from the last view must not leak.
+    fresh = lambda: FeatureLines(torus_lines.curvature)
+    for eye in ([0.0, 4.0, 3.0], [3.0, -1.0, 4.0], [0.0, 4.0, 3.0]):
+        for kind in ("contours", "suggestive_contours", "suggestive_highlights"):
+            kept, new = getattr(torus_lines, kind)(eye), getattr(fresh(), kind)(eye)
+            np.testing.assert_array_equal(kept.faces, new.faces)
+            np.testing.assert_array_equal(kept.segments, new.segments)
+    camera = Camera(eye=(0, 4, 3), target=(0, 0, 0), up=(0, 0, 1))
+    moved = Camera(eye=(0, 4, 3), target=(0, 0.5, 0), up=(0, 0, 1))      # same eye, another target
+    ortho = Camera(eye=(0, 4, 3), target=(0, 0, 0), up=(0, 0, 1), projection="orthographic")
+    assert len(torus_lines.contours(camera)) == len(fresh().contours(camera))
+    assert len(torus_lines.contours(ortho)) == len(fresh().contours(ortho)) != len(fresh().contours(camera))
+    assert len(torus_lines.contours(moved)) == len(fresh().contours(moved))
+
+
 # ---- ridges and valleys ---------------------------------------------------------------------------
 
 

@@ -329,6 +329,18 @@ def test_pixel_list_renders_only_those_pixels(glctx):
     assert np.abs(part[~mask]).max() == 0.0
 
 
+def test_pixel_lists_are_packed_tile_by_tile():
+    from glvol.render import pixels_from_image_coordinates
+
+    rows, cols = np.nonzero(np.ones((20, 12), bool))                   # row-major, image rows
+    packed = pixels_from_image_coordinates(rows[::-1], cols[::-1], 20)  # any input order
+    x, y = packed & 0xFFFF, packed >> 16
+    assert sorted(zip(y.tolist(), x.tolist())) == sorted(zip((19 - rows).tolist(), cols.tolist()))
+    tiles = (19 - y) // 8 * 2 + x // 8                               # image row = 19 - GL row
+    assert np.all(np.diff(tiles) >= 0)                               # one tile after another
+    assert len(pixels_from_image_coordinates([], [], 4)) == 0
+
+
 def test_first_frame_equals_later_frames(glctx):
     """Every triangle reaches the lists from the first frame on (a driver's opaque-tile
     optimization once dropped whole 64x64 tiles of the first frame at 512 x 512)."""

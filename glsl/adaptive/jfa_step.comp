@@ -1,6 +1,6 @@
 #version 430
 // Jump flooding, one step of length jumpStep: each pixel keeps the nearest of its own seed and
-// the seeds of the eight pixels jumpStep away (a pixel outside the image offers none).
+// the seeds of the eight pixels jumpStep away.
 // Images: IMAGE_UNIT_ADAPTIVE_SEEDS (rg32i, read), IMAGE_UNIT_ADAPTIVE_TARGET (rg32i, written).
 // Uniforms: jumpStep (pixels).
 
@@ -20,8 +20,9 @@ void main() {
     ivec2 best = imageLoad(seedsIn, p).xy;
     for (int dy = -1; dy <= 1; ++dy) {
         for (int dx = -1; dx <= 1; ++dx) {
-            ivec2 q = p + jumpStep * ivec2(dx, dy);
-            if ((dx == 0 && dy == 0) || any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, size))) continue;
+            // A neighbour outside the image is clamped to the edge: that pixel's seed is a seed too,
+            // so an extra candidate cannot make the answer worse, and no lane branches off.
+            ivec2 q = clamp(p + jumpStep * ivec2(dx, dy), ivec2(0), size - 1);
             ivec2 candidate = imageLoad(seedsIn, q).xy;
             if (closerSeed(p, candidate, best)) best = candidate;
         }

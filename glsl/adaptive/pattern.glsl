@@ -13,15 +13,19 @@
 #define COARSE_SPACING 8
 #endif
 
-int patternFinestLevel() { return 2 * findLSB(COARSE_SPACING); }
+// Spacings are powers of two, so divisions are shifts (>> of a signed int rounds towards -inf,
+// which is the floor division the cells of negative coordinates need) and remainders are masks.
+int coarseShift() { return findLSB(COARSE_SPACING); }
+
+int patternFinestLevel() { return 2 * coarseShift(); }
 
 // Level of pixel p (p >= 0).
 int patternLevel(ivec2 p) {
-    if (p.x % COARSE_SPACING == 0 && p.y % COARSE_SPACING == 0) return 0;
+    if (((p.x | p.y) & (COARSE_SPACING - 1)) == 0) return 0;
     int level = 1;
     for (int h = COARSE_SPACING / 2; h >= 1; h /= 2) {
         // The square lattice of spacing 2h is complete here (levels below `level`).
-        ivec2 m = p % (2 * h);
+        ivec2 m = p & (2 * h - 1);
         if (m.x == h && m.y == h) return level;                               // square centre
         if ((m.x == h && m.y == 0) || (m.x == 0 && m.y == h)) return level + 1;  // diamond centre
         level += 2;
@@ -33,8 +37,6 @@ int patternLevel(ivec2 p) {
 // (+-h, +-h) (odd m: square centres) or (+-h, 0), (0, +-h) (even m: diamond centres).
 int parentOffset(int m) { return COARSE_SPACING >> ((m - 1) / 2 + 1); }
 
-int floorDiv(int a, int d) { return a >= 0 ? a / d : -((-a + d - 1) / d); }
-
 // The cell of lattice k that contains p: four corners and their bilinear weights. Even k: a
 // square of spacing s = COARSE_SPACING >> (k / 2), bilinear in (x, y). Odd k: a diamond with
 // half-diagonal h = COARSE_SPACING >> ((k - 1) / 2 + 1), bilinear in the rotated coordinates
@@ -43,18 +45,20 @@ int floorDiv(int a, int d) { return a >= 0 ? a / d : -((-a + d - 1) / d); }
 void latticeCell(ivec2 p, int k, out ivec2 corner[4], out float weight[4]) {
     vec2 f;
     if (k % 2 == 0) {
-        int s = COARSE_SPACING >> (k / 2);
-        ivec2 c0 = ivec2(floorDiv(p.x, s), floorDiv(p.y, s)) * s;
+        int shift = coarseShift() - k / 2;  // s = 2^shift
+        int s = 1 << shift;
+        ivec2 c0 = (p >> shift) << shift;
         f = vec2(p - c0) / float(s);
         corner[0] = c0;
         corner[1] = c0 + ivec2(s, 0);
         corner[2] = c0 + ivec2(0, s);
         corner[3] = c0 + ivec2(s, s);
     } else {
-        int h = COARSE_SPACING >> ((k - 1) / 2 + 1);
+        int shift = coarseShift() - (k - 1) / 2;  // 2h = 2^shift
+        int h = 1 << (shift - 1);
         int a = p.x + p.y, b = p.x - p.y;
-        int u0 = floorDiv(a, 2 * h), v0 = floorDiv(b, 2 * h);
-        f = vec2(a - u0 * 2 * h, b - v0 * 2 * h) / float(2 * h);
+        int u0 = a >> shift, v0 = b >> shift;
+        f = vec2(a - (u0 << shift), b - (v0 << shift)) / float(2 * h);
         corner[0] = h * ivec2(u0 + v0, u0 - v0);
         corner[1] = h * ivec2(u0 + 1 + v0, u0 + 1 - v0);
         corner[2] = h * ivec2(u0 + v0 + 1, u0 - v0 - 1);

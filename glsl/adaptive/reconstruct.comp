@@ -1,82 +1,50 @@
 #version 430
-// Diamond-square reconstruction (thesis 4.3.4) of the pixels no ray was traced for.
+// Diamond-square reconstruction (thesis 4.3.4), pass 2 of 2: the pixels no ray was traced for.
 //
 // Per untraced object pixel p of pattern level m, from the finest lattice k = m down to 0:
 // take the cell of lattice k that contains p (a square, bilinear; or a diamond, bilinear in
-// rotated coordinates; glsl/adaptive/pattern.glsl) and interpolate its corners. A corner that
-// was not traced is a missing anchor: it is interpolated from the coarser level first, as the
-// mean of its four parents (the cell centre of the coarser lattice), when those were traced.
-// The first cell whose corners are all known gives p's value; every pixel does this on its
-// own, so there is no dependency chain between levels.
+// rotated coordinates; glsl/adaptive/pattern.glsl) and interpolate the anchors at its corners
+// (pass 1, reconstruct_anchors.comp: traced colours, or missing anchors interpolated from the
+// coarser level first). The first cell whose corners are all known gives p's value; every
+// pixel does this on its own, so there is no dependency chain between levels.
 //
 // Background pixels (no ray meets the scene) stay 0 and are left out of the weights, as are,
 // in a second try, corners outside the image (the first try refuses them, so cells inside the
 // image stay exact for affine images). A pixel with no complete cell takes the colour of its
-// nearest traced pixel (jump flooding over the traced mask); with no traced pixel at all, 0.
+// nearest traced pixel. When the coarsest level is traced (searchNearby), such pixels are few
+// (thin structures next to the background) and the nearest one is searched here within
+// COARSE_SPACING pixels; a pixel still without one is marked unresolved and counted, and the host
+// runs jump flooding over the whole image for it (reconstruct_nearest.comp) only in the frames
+// that need it.
 //
-// Images: IMAGE_UNIT_ADAPTIVE_SOURCE (rgba32f traced colours), IMAGE_UNIT_ADAPTIVE_MASK (r32f ray
-// state: 1 traced, 0 not traced, -1 background), IMAGE_UNIT_ADAPTIVE_SEEDS (rg32i nearest traced
-// pixel), IMAGE_UNIT_ADAPTIVE_TARGET (rgba32f output).
-// Defines: COARSE_SPACING (pattern.glsl).
+// Images: IMAGE_UNIT_ADAPTIVE_ANCHORS (rgba32f), IMAGE_UNIT_ADAPTIVE_ANCHOR_STATE (r32i),
+// IMAGE_UNIT_ADAPTIVE_TARGET (rgba32f output), IMAGE_UNIT_ADAPTIVE_UNRESOLVED (r32f, 1 where no
+// cell was complete). Buffer BINDING_ADAPTIVE_UNRESOLVED: uint count of those pixels.
+// Uniforms: searchNearby (bool, the coarsest level is traced). Defines: COARSE_SPACING (pattern.glsl).
 
 layout(local_size_x = ADAPTIVE_TILE, local_size_y = ADAPTIVE_TILE) in;
 
 #include "adaptive/pattern.glsl"
-#include "adaptive/jump_flood.glsl"
+#include "adaptive/reconstruct_anchor.glsl"
 
-layout(rgba32f, binding = IMAGE_UNIT_ADAPTIVE_SOURCE) readonly uniform image2D tracedColor;
-layout(r32f, binding = IMAGE_UNIT_ADAPTIVE_MASK) readonly uniform image2D rayState;
-layout(rg32i, binding = IMAGE_UNIT_ADAPTIVE_SEEDS) readonly uniform iimage2D nearestTraced;
+layout(rgba32f, binding = IMAGE_UNIT_ADAPTIVE_ANCHORS) readonly uniform image2D anchorColor;
+layout(r32i, binding = IMAGE_UNIT_ADAPTIVE_ANCHOR_STATE) readonly uniform iimage2D anchorStates;
 layout(rgba32f, binding = IMAGE_UNIT_ADAPTIVE_TARGET) writeonly uniform image2D reconstructed;
+layout(r32f, binding = IMAGE_UNIT_ADAPTIVE_UNRESOLVED) writeonly uniform image2D unresolved;
+layout(std430, binding = BINDING_ADAPTIVE_UNRESOLVED) buffer UnresolvedCount { uint unresolvedCount; };
 
-const int KNOWN = 0;    // value available
-const int ABSENT = 1;   // background (or outside, when allowed): weight 0
-const int MISSING = 2;  // not traced and not constructible: the cell cannot be used
+uniform bool searchNearby;
 
 ivec2 size;
 
 bool insideImage(ivec2 q) { return all(greaterThanEqual(q, ivec2(0))) && all(lessThan(q, size)); }
 
-// A traced pixel, background, outside the image, or not traced.
-int tracedValue(ivec2 q, bool allowOutside, out vec4 value) {
+int anchorValue(ivec2 q, bool allowOutside, out vec4 value) {
     value = vec4(0.0);
     if (!insideImage(q)) return allowOutside ? ABSENT : MISSING;
-    float state = imageLoad(rayState, q).r;
-    if (state < -0.5) return ABSENT;
-    if (state > 0.5) {
-        value = imageLoad(tracedColor, q);
-        return KNOWN;
-    }
-    return MISSING;
-}
-
-// A cell corner: traced, or a missing anchor interpolated from its parents of the coarser level.
-int anchorValue(ivec2 q, bool allowOutside, out vec4 value) {
-    int state = tracedValue(q, allowOutside, value);
-    if (state != MISSING || !insideImage(q)) return state;
-    int m = patternLevel(q);
-    if (m == 0) return MISSING;
-    int h = parentOffset(m);
-    ivec2 offsets[4];
-    if (m % 2 == 1) {  // a square centre: the square's corners
-        offsets = ivec2[4](ivec2(-h, -h), ivec2(h, -h), ivec2(-h, h), ivec2(h, h));
-    } else {           // a diamond centre: the diamond's corners
-        offsets = ivec2[4](ivec2(-h, 0), ivec2(h, 0), ivec2(0, -h), ivec2(0, h));
-    }
-    vec4 sum = vec4(0.0);
-    int present = 0;
-    for (int j = 0; j < 4; ++j) {
-        vec4 v;
-        int s = tracedValue(q + offsets[j], allowOutside, v);
-        if (s == MISSING) return MISSING;
-        if (s == KNOWN) {
-            sum += v;
-            present += 1;
-        }
-    }
-    if (present == 0) return MISSING;
-    value = sum / float(present);
-    return KNOWN;
+    int state = anchorState(imageLoad(anchorStates, q).r, allowOutside);
+    if (state == KNOWN) value = imageLoad(anchorColor, q);
+    return state;
 }
 
 bool interpolateCell(ivec2 p, int k, bool allowOutside, out vec4 color) {
@@ -101,30 +69,45 @@ bool interpolateCell(ivec2 p, int k, bool allowOutside, out vec4 color) {
     return true;
 }
 
-void main() {
-    ivec2 p = ivec2(gl_GlobalInvocationID.xy);
-    size = imageSize(rayState);
-    if (!insideImage(p)) return;
-    float state = imageLoad(rayState, p).r;
-    if (state < -0.5) {
-        imageStore(reconstructed, p, vec4(0.0));
-        return;
-    }
-    if (state > 0.5) {
-        imageStore(reconstructed, p, imageLoad(tracedColor, p));
-        return;
-    }
-    int m = patternLevel(p);
-    for (int attempt = 0; attempt < 2; ++attempt) {
-        for (int k = m; k >= 0; --k) {
-            vec4 color;
-            if (interpolateCell(p, k, attempt == 1, color)) {
-                imageStore(reconstructed, p, color);
-                return;
+// The nearest traced pixel within COARSE_SPACING (Euclidean; ties to the smaller (y, x), as in
+// jump flooding): none farther can be nearer, since every pixel outside the window is farther.
+bool nearestTracedNearby(ivec2 p, out vec4 color) {
+    const int R = COARSE_SPACING;
+    int best = R * R + 1;
+    ivec2 found = ivec2(-1);
+    for (int dy = -R; dy <= R; ++dy) {
+        for (int dx = -R; dx <= R; ++dx) {
+            ivec2 q = p + ivec2(dx, dy);
+            int d2 = dx * dx + dy * dy;
+            if (d2 < best && insideImage(q) && (imageLoad(anchorStates, q).r & ANCHOR_TRACED) != 0) {
+                best = d2;      // scanning y, then x, upwards: the first of equal distances wins
+                found = q;
             }
         }
     }
-    // No complete cell: the nearest traced pixel.
-    ivec2 seed = imageLoad(nearestTraced, p).xy;
-    imageStore(reconstructed, p, hasSeed(seed) ? imageLoad(tracedColor, seed) : vec4(0.0));
+    color = found.x >= 0 ? imageLoad(anchorColor, found) : vec4(0.0);
+    return found.x >= 0;
+}
+
+void main() {
+    ivec2 p = ivec2(gl_GlobalInvocationID.xy);
+    size = imageSize(anchorStates);
+    if (!insideImage(p)) return;
+    int own = imageLoad(anchorStates, p).r;
+    vec4 color = vec4(0.0);
+    bool resolved = (own & ANCHOR_BACKGROUND) != 0;
+    if ((own & ANCHOR_TRACED) != 0) {
+        color = imageLoad(anchorColor, p);
+        resolved = true;
+    }
+    int m = patternLevel(p);
+    for (int attempt = 0; attempt < 2 && !resolved; ++attempt) {
+        for (int k = m; k >= 0 && !resolved; --k) {
+            resolved = interpolateCell(p, k, attempt == 1, color);
+        }
+    }
+    if (!resolved && searchNearby) resolved = nearestTracedNearby(p, color);
+    if (!resolved) atomicAdd(unresolvedCount, 1u);
+    imageStore(reconstructed, p, resolved ? color : vec4(0.0));
+    imageStore(unresolved, p, vec4(resolved ? 0.0 : 1.0));
 }

@@ -400,7 +400,8 @@ class FeatureBuffer:
         p_line.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_TARGET"], read=False, write=True)
         dispatch_2d(decode, *size)
         ctx.memory_barrier()
-        nearest = self.jump_flood.run(p_line, 0.0)
+        # Only features within the falloff radius matter: bounded jump flooding.
+        nearest = self.jump_flood.run(p_line, 0.0, reach=self.falloff_radius)
         falloff, _ = self.glctx.programs.compute(self.FALLOFF)
         p_line.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_MASK"], read=True, write=False)
         nearest.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_SEEDS"], read=True, write=False)

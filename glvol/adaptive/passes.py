@@ -43,9 +43,18 @@ class PingPong:
         self.back.release()
 
 
-def jump_steps(width: int, height: int) -> list:
-    """Step lengths of jump flooding with two extra passes: N/2, N/4, ..., 1, then 2, 1 ("JFA+2")."""
+def jump_steps(width: int, height: int, reach: float = None) -> list:
+    """Step lengths of jump flooding with two extra passes: N/2, N/4, ..., 1, then 2, 1 ("JFA+2").
+
+    Steps k, k/2, ..., 1 carry a seed at most 2k - 1 pixels, so when only seeds within ``reach``
+    pixels matter (the feature falloff), N is lowered to the power of two above ``reach``: a
+    6-pixel falloff needs 4, 2, 1, 2, 1 (5 passes) instead of 10 at 256 x 256.
+    """
     n = 1 << max(0, math.ceil(math.log2(max(width, height, 1))))
+    if reach is not None:
+        if not (np.isfinite(reach) and reach >= 0):
+            raise GlvolError(f"jump flooding reach must be >= 0 pixels, got {reach!r}")
+        n = min(n, 1 << math.ceil(math.log2(reach + 1)))
     steps = []
     k = n // 2
     while k >= 1:
@@ -57,9 +66,10 @@ def jump_steps(width: int, height: int) -> list:
 class JumpFloodPass:
     """Nearest seed pixel of every pixel by jump flooding (``glsl/adaptive/jfa_*.comp``).
 
-    ``run(source, threshold)`` takes an r32f texture (seeds where the value exceeds
+    ``run(source, threshold, reach=None)`` takes an r32f texture (seeds where the value exceeds
     ``threshold``) and returns the rg32i texture of nearest-seed coordinates, (-1, -1) where the
-    image has no seed. The result is the exact Euclidean nearest seed in all but rare
+    image has no seed (or, with ``reach``, may have none within ``reach`` pixels: fewer passes,
+    :func:`jump_steps`). The result is the exact Euclidean nearest seed in all but rare
     configurations (Rong and Tan 2006; the two extra passes remove most of those).
     """
 
@@ -71,7 +81,7 @@ class JumpFloodPass:
         self._seeds = None
         self._size = None
 
-    def run(self, source, threshold: float = 0.0):
+    def run(self, source, threshold: float = 0.0, reach: float = None):
         ctx = self.glctx.ctx
         size = source.size
         if self._size != size:
@@ -87,7 +97,7 @@ class JumpFloodPass:
         set_uniforms(seed_program, {"seedThreshold": float(threshold)})
         dispatch_2d(seed_program, *size)
         ctx.memory_barrier()
-        for step in jump_steps(*size):
+        for step in jump_steps(*size, reach):
             self._seeds.front.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_SEEDS"], read=True, write=False)
             self._seeds.back.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_TARGET"], read=False, write=True)
             set_uniforms(step_program, {"jumpStep": int(step)})
@@ -96,7 +106,7 @@ class JumpFloodPass:
             self._seeds.swap()
         return self._seeds.front
 
-    def nearest(self, values: np.ndarray, threshold: float = 0.0) -> np.ndarray:
+    def nearest(self, values: np.ndarray, threshold: float = 0.0, reach: float = None) -> np.ndarray:
         """Host convenience: (H, W) float array in, (H, W, 2) int32 nearest-seed (x, y) out."""
         values = np.ascontiguousarray(values, np.float32)
         if values.ndim != 2:
@@ -104,7 +114,7 @@ class JumpFloodPass:
         self.glctx.make_current()
         tex = self.glctx.ctx.texture((values.shape[1], values.shape[0]), 1, values.tobytes(), dtype="f4")
         try:
-            out = self.run(tex, threshold)
+            out = self.run(tex, threshold, reach)
             return np.frombuffer(out.read(), np.int32).reshape(values.shape[0], values.shape[1], 2).copy()
         finally:
             tex.release()
@@ -115,14 +125,24 @@ class JumpFloodPass:
 
 
 class ReconstructPass:
-    """Diamond-square reconstruction of a sparsely traced image (thesis 4.3.4, ``glsl/adaptive/reconstruct.comp``).
+    """Diamond-square reconstruction of a sparsely traced image (thesis 4.3.4).
 
     ``run(colors, state)``: ``colors`` (H, W, C<=4) float, traced values (others ignored);
     ``state`` (H, W) float, ``STATE_TRACED`` / ``STATE_UNTRACED`` / ``STATE_BACKGROUND``;
     returns the (H, W, C) float32 image (row order as given). Background pixels become 0.
+
+    Passes (``glsl/adaptive/``): ``reconstruct_anchors.comp`` (every pixel's anchor, once),
+    ``reconstruct.comp`` (cells of the pattern's lattices; pixels none covers take the nearest
+    traced pixel within ``coarse_spacing`` when the coarsest level is traced, else they are
+    counted) and, only when that count is not 0, jump flooding over the traced pixels and
+    ``reconstruct_nearest.comp`` for those pixels. ``last_unresolved`` is the count of the last run,
+    ``last_coarse_complete`` whether its coarsest level was traced.
+    Measured at 256 x 256 on llvmpipe: ~9 ms with the coarsest level traced, ~25 ms without.
     """
 
-    ENTRY = "adaptive/reconstruct.comp"
+    ANCHORS = "adaptive/reconstruct_anchors.comp"
+    CELLS = "adaptive/reconstruct.comp"
+    NEAREST = "adaptive/reconstruct_nearest.comp"
 
     def __init__(self, glctx: GLContext, coarse_spacing: int = COARSE_SPACING):
         self.glctx = glctx
@@ -130,16 +150,25 @@ class ReconstructPass:
         self.jump_flood = JumpFloodPass(glctx)
         self._textures = None
         self._size = None
+        self._count = None
+        self.last_unresolved = 0
+        self.last_coarse_complete = False
+        # Compiled now, so that no frame pays for it (the fallback is needed only now and then).
+        glctx.make_current()
+        for entry in (self.ANCHORS, self.CELLS):
+            glctx.programs.compute(entry, {"COARSE_SPACING": self.coarse_spacing})
+        glctx.programs.compute(self.NEAREST)
+        glctx.programs.compute(JumpFloodPass.SEED)
+        glctx.programs.compute(JumpFloodPass.STEP)
 
     def _ensure(self, size):
         if self._size == size:
             return
-        if self._textures is not None:
-            for t in self._textures:
-                t.release()
+        self._release_textures()
         ctx = self.glctx.ctx
-        self._textures = (ctx.texture(size, 4, dtype="f4"), ctx.texture(size, 1, dtype="f4"),
-                          ctx.texture(size, 4, dtype="f4"))
+        self._textures = {"traced": ctx.texture(size, 4, dtype="f4"), "state": ctx.texture(size, 1, dtype="f4"),
+                          "anchors": ctx.texture(size, 4, dtype="f4"), "anchor_state": ctx.texture(size, 1, dtype="i4"),
+                          "unresolved": ctx.texture(size, 1, dtype="f4"), "out": ctx.texture(size, 4, dtype="f4")}
         self._size = size
 
     def run(self, colors: np.ndarray, state: np.ndarray) -> np.ndarray:
@@ -151,31 +180,71 @@ class ReconstructPass:
             raise GlvolError(f"reconstruction needs colours (H, W, 1..4) and a state (H, W); got {colors.shape} "
                              f"and {state.shape}")
         h, w, c = colors.shape
+        if not (state > 0.5).any():   # nothing traced: every pixel is 0 (background or no nearest traced pixel)
+            self.last_unresolved = int((state > -0.5).sum())
+            self.last_coarse_complete = self.coarse_complete(state)
+            return np.zeros((h, w, c), np.float32)
         rgba = np.zeros((h, w, 4), np.float32)
         rgba[..., :c] = colors
         self.glctx.make_current()
         ctx = self.glctx.ctx
         self._ensure((w, h))
-        traced, state_tex, out = self._textures
-        traced.write(rgba.tobytes())
-        state_tex.write(state.tobytes())
-        nearest = self.jump_flood.run(state_tex, 0.5)
-        program, _ = self.glctx.programs.compute(self.ENTRY, {"COARSE_SPACING": self.coarse_spacing})
+        t = self._textures
+        t["traced"].write(rgba.tobytes())
+        t["state"].write(state.tobytes())
+        if self._count is None:
+            self._count = ctx.buffer(reserve=4)
+        self._count.clear()
+        defines = {"COARSE_SPACING": self.coarse_spacing}
         units = layout.UNITS
-        traced.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_SOURCE"], read=True, write=False)
-        state_tex.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_MASK"], read=True, write=False)
-        nearest.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_SEEDS"], read=True, write=False)
-        out.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_TARGET"], read=False, write=True)
-        dispatch_2d(program, w, h)
+        anchors, _ = self.glctx.programs.compute(self.ANCHORS, defines)
+        t["traced"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_SOURCE"], read=True, write=False)
+        t["state"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_MASK"], read=True, write=False)
+        t["anchors"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_ANCHORS"], read=False, write=True)
+        t["anchor_state"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_ANCHOR_STATE"], read=False, write=True)
+        dispatch_2d(anchors, w, h)
         ctx.memory_barrier()
-        result = np.frombuffer(out.read(), np.float32).reshape(h, w, 4)
+        cells, _ = self.glctx.programs.compute(self.CELLS, defines)
+        self.last_coarse_complete = self.coarse_complete(state)
+        set_uniforms(cells, {"searchNearby": self.last_coarse_complete})
+        t["anchors"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_ANCHORS"], read=True, write=False)
+        t["anchor_state"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_ANCHOR_STATE"], read=True, write=False)
+        t["out"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_TARGET"], read=False, write=True)
+        t["unresolved"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_UNRESOLVED"], read=False, write=True)
+        self._count.bind_to_storage_buffer(layout.BINDINGS["BINDING_ADAPTIVE_UNRESOLVED"])
+        dispatch_2d(cells, w, h)
+        ctx.memory_barrier()
+        self.last_unresolved = int(np.frombuffer(self._count.read(), np.uint32)[0])
+        if self.last_unresolved:
+            nearest = self.jump_flood.run(t["state"], 0.5)
+            fallback, _ = self.glctx.programs.compute(self.NEAREST)
+            t["anchors"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_ANCHORS"], read=True, write=False)
+            nearest.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_SEEDS"], read=True, write=False)
+            t["unresolved"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_UNRESOLVED"], read=True, write=False)
+            t["out"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_TARGET"], read=False, write=True)
+            dispatch_2d(fallback, w, h)
+            ctx.memory_barrier()
+        result = np.frombuffer(t["out"].read(), np.float32).reshape(h, w, 4)
         return result[..., :c].copy()
+
+    def coarse_complete(self, state: np.ndarray) -> bool:
+        """Whether every object pixel of the coarsest pattern level is traced."""
+        coarse = state[::self.coarse_spacing, ::self.coarse_spacing]
+        return bool(np.all(coarse != STATE_UNTRACED))
+
+    def _release_textures(self):
+        if self._textures is not None:
+            for tex in self._textures.values():
+                tex.release()
+            self._textures = None
+            self._size = None
 
     def release(self):
         self.jump_flood.release()
-        if self._textures is not None:
-            for t in self._textures:
-                t.release()
+        self._release_textures()
+        if self._count is not None:
+            self._count.release()
+            self._count = None
 
 
 def upscale_bilinear(image: np.ndarray, height: int, width: int) -> np.ndarray:

@@ -147,8 +147,10 @@ def priority_order(p_ray: np.ndarray, eligible: np.ndarray, buckets: int = PRIOR
     lo, hi = p.min(), p.max()
     bucket = np.zeros(len(p), np.int64) if hi <= lo else np.minimum(((p - lo) / (hi - lo) * buckets).astype(np.int64),
                                                                       buckets - 1)
-    shuffle = np.random.default_rng(seed).random(len(p))
-    return index[np.lexsort((shuffle, -bucket))]
+    # A seeded shuffle, then a stable sort by bucket (highest first; a radix sort on 16-bit keys).
+    shuffled = np.random.default_rng(seed).permutation(len(p))
+    key = (buckets - 1 - bucket[shuffled]).astype(np.uint16 if buckets <= 1 << 16 else np.int64)
+    return index[shuffled[np.argsort(key, kind="stable")]]
 
 
 def select_sorted(p_ray: np.ndarray, eligible: np.ndarray, budget: int, buckets: int = PRIORITY_BUCKETS,

@@ -10,11 +10,15 @@
     step, so only the newly admitted rays are traced and the image converges.
 ``mode="hard"`` (thesis 4.4, second and third paragraphs)
     Every eligible ray goes into one priority queue (:func:`.pattern.priority_order`:
-    buckets, random order inside a bucket; ``alpha_00`` does not matter). Rays are taken from
-    the front in batches until the time left is less than one batch: the deadline is
-    ``start + target_ms - reserve``, the reserve being the reconstruction's time measured when a
-    viewport is first seen (maximum of two runs times ``reserve_margin``; raised when a frame's
-    reconstruction takes longer). Each batch is
+    buckets, random order inside a bucket; ``alpha_00`` does not matter), the coarsest pattern
+    level in front (``coarse_first``). Rays are taken from the front in batches until the time
+    left is less than one batch: the deadline is ``start + target_ms - reserve``, the reserve
+    being the reconstruction's time measured when a viewport is first seen (maximum of two runs
+    after a warm-up, then of the last ``RESERVE_WINDOW`` frames, times ``reserve_margin``), with
+    the coarsest level traced or, larger, without it (then pixels without a complete cell take
+    the nearest traced pixel, found by jump flooding over the whole image). The rest of the
+    coarsest level goes as one batch when it fits with the smaller reserve (its per-ray cost is
+    kept apart: sparse rays cost more). Each batch is
     ``batch_share`` of the rays predicted to fit the time left (per-ray cost and per-batch
     overhead measured on the device, the per-ray cost updated after every batch, raised at
     once and lowered slowly), so a batch that is ``1 / batch_share`` times slower than
@@ -34,6 +38,7 @@ lowest ones (thesis 4.8.1, :mod:`.saliency`); the lattice rays are reused by the
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,8 +52,16 @@ from .saliency import SALIENCY_WEIGHT, add_saliency, check_spacing, lattice_mask
 from .sampler import AdaptiveSampler
 
 MODES = ("reactive", "hard")
+#: Frames whose slowest reconstruction (times ``reserve_margin``) is the hard mode's reserve.
+RESERVE_WINDOW = 10
 #: Steps a clock is charged for (the passes of one frame).
 STEPS = ("features", "fragments", "priority", "saliency", "raycast", "reconstruct")
+
+
+def _follow(estimate: float, measured: float, down: float = 0.25) -> float:
+    """A cost estimate after a measurement: raised to a slower one at once, lowered towards a
+    faster one by ``down`` of the difference (one fast frame does not invite an overrun)."""
+    return measured if measured > estimate else estimate + down * (measured - estimate)
 
 
 class WallClock:
@@ -110,10 +123,21 @@ def same_view(a: Camera, b: Camera) -> bool:
 class Calibration:
     """Costs measured when a viewport is first seen (ms)."""
 
-    batch_ms: float       # one empty ray batch
-    ray_ms: float         # per ray (updated after every batch)
-    reserve_ms: float     # reconstruction reserve, margin included
+    batch_ms: float          # one empty ray batch
+    ray_ms: float            # per ray (updated after every batch)
+    reserve_ms: float        # reconstruction reserve with the coarsest level traced, margin included
     calibration_ms: float
+    sparse_reserve_ms: float = None   # the same without it (the nearest-traced fallback; default reserve_ms)
+    coarse_ray_ms: float = None       # per ray of a coarsest-level batch (sparse rays cost more; default ray_ms)
+
+    def __post_init__(self):
+        if self.sparse_reserve_ms is None:
+            self.sparse_reserve_ms = self.reserve_ms
+        if self.coarse_ray_ms is None:
+            self.coarse_ray_ms = self.ray_ms
+
+    def reserve_for(self, coarse_complete: bool) -> float:
+        return self.reserve_ms if coarse_complete else self.sparse_reserve_ms
 
 
 class _ViewState:
@@ -153,7 +177,7 @@ class FrameScheduler:
     dead_band : float
         Reactive mode: frames between ``(1 - dead_band) target`` and ``target`` keep the threshold.
     reserve_margin : float
-        Hard mode: the reconstruction reserve is the slower of two measured runs times this.
+        Hard mode: the reconstruction reserve is the slowest recent reconstruction times this.
     batch_share : float in (0, 1]
         Hard mode: share of the predicted remaining capacity one batch takes (default 0.5).
     min_batch : int
@@ -162,17 +186,25 @@ class FrameScheduler:
         Add image-space saliency priorities from a lattice of this spacing (thesis 4.8.1).
     saliency_weight : float
         Saliency priorities lie in [0, saliency_weight].
+    coarse_first : bool
+        Hard mode: the coarsest pattern level (every ``coarse_spacing``-th pixel) leads the
+        queue, each level in priority order (default True). The thesis orders by priority alone;
+        with the coarse lattice traced, every pixel is reconstructed from pattern cells, while a
+        frame without it falls back on the nearest traced pixel, a jump flood over the whole
+        image (256 x 256 here: ~25 ms against ~2 ms for the coarse rays of a CT).
 
     ``frame(camera)`` returns ``(image (H, W, 4) float32, stats dict)``; ``stats`` holds
     ``frame_ms``, ``target_ms``, ``over_budget``, ``rays`` (this frame), ``traced`` (in the
     image), ``eligible``, ``converged``, ``restarted``, ``batches``, ``threshold`` (reactive),
-    ``reserve_ms``, ``timings_ms`` per step.
+    ``reserve_ms``, ``unresolved`` (pixels reconstructed by the whole-image nearest-traced
+    fallback), ``timings_ms`` per step.
     """
 
     def __init__(self, renderer, target_ms: float, mode: str = "hard", sampler: AdaptiveSampler = None,
                  clock=None, threshold: float = 1.0, alpha_step: float = 0.05, dead_band: float = 0.1,
                  reserve_margin: float = 1.25, batch_share: float = 0.5, min_batch: int = 64,
-                 saliency_spacing: int = None, saliency_weight: float = SALIENCY_WEIGHT, **sampler_options):
+                 saliency_spacing: int = None, saliency_weight: float = SALIENCY_WEIGHT, coarse_first: bool = True,
+                 **sampler_options):
         if mode not in MODES:
             raise GlvolError(f"frame scheduler mode must be one of {MODES}, got {mode!r}")
         if not (np.isfinite(target_ms) and target_ms > 0):
@@ -195,6 +227,7 @@ class FrameScheduler:
         self.min_batch = int(min_batch)
         self.saliency_spacing = None if saliency_spacing is None else check_spacing(saliency_spacing)
         self.saliency_weight = float(saliency_weight)
+        self.coarse_first = bool(coarse_first)
         self.calibration = None
         self._calibrated_for = None
         self._view = None
@@ -222,17 +255,31 @@ class FrameScheduler:
         """Measure batch overhead, per-ray cost and the reconstruction reserve for ``camera``'s viewport."""
         t0 = self.clock.now()
         h, w = camera.height, camera.width
+        # A first feature buffer: curvature of the feature meshes, shaders and buffers are set up
+        # once, here, not in the first frame (a 20k-face iso-surface: ~0.3 s).
+        self._timed("features", lambda: self.sampler.feature_buffer.render(camera))
         lists, _ = self._timed("fragments", lambda: self.renderer.build_fragments(camera))
         empty = np.zeros(0, np.int64)
         batch_ms = max(self._trace(lists, camera, empty, empty)[1] for _ in range(2))
         levels, _ = self.sampler.pattern(h, w)
         rows, cols = np.nonzero(levels == 0)
         ray_ms = max(1e-6, (self._trace(lists, camera, rows, cols)[1] - batch_ms) / max(1, len(rows)))
-        state = np.where(levels == 0, STATE_TRACED, STATE_UNTRACED).astype(np.float32)
         colors = np.zeros((h, w, 4), np.float32)
-        reserve = max(self._timed("reconstruct", lambda: self.sampler.reconstruct_pass.run(colors, state))[1]
-                      for _ in range(2))
-        self.calibration = Calibration(batch_ms, ray_ms, reserve * self.reserve_margin, self.clock.now() - t0)
+
+        def reconstruct(traced):
+            state = np.where(traced, STATE_TRACED, STATE_UNTRACED).astype(np.float32)
+            run = lambda: self._timed("reconstruct", lambda: self.sampler.reconstruct_pass.run(colors, state))[1]
+            run()   # first run: shader compilation and texture allocation are not a frame's cost
+            return [run() for _ in range(2)]
+        # The slowest cases: only the coarsest level traced (every pixel searches the most levels),
+        # and, without it, a single traced pixel (the nearest-traced fallback everywhere).
+        single = np.zeros((h, w), bool)
+        single[h // 2, w // 2] = True
+        self._reconstruct_ms = {True: deque(reconstruct(levels == 0), RESERVE_WINDOW),
+                                False: deque(reconstruct(single), RESERVE_WINDOW)}
+        reserve = self.reserve_margin * max(self._reconstruct_ms[True])
+        sparse = max(reserve, self.reserve_margin * max(self._reconstruct_ms[False]))
+        self.calibration = Calibration(batch_ms, ray_ms, reserve, self.clock.now() - t0, sparse, ray_ms)
         self._calibrated_for = (w, h)
         return self.calibration
 
@@ -262,8 +309,7 @@ class FrameScheduler:
             rays, batches = self._reactive(lists, camera, still, timings)
         image, timings["reconstruct"] = self._timed("reconstruct", lambda: self._reconstruct(view))
         if not np.array_equal(view.traced, view.eligible):
-            # A slower reconstruction than measured raises the reserve at once.
-            self.calibration.reserve_ms = max(self.calibration.reserve_ms, timings["reconstruct"] * self.reserve_margin)
+            self._note_reconstruction(self._coarse_left(view) == 0, timings["reconstruct"])
         frame_ms = self.clock.now() - start
         if self.mode == "reactive":
             self._control(still, frame_ms)
@@ -273,8 +319,10 @@ class FrameScheduler:
                  "ray_fraction": rays / view.traced.size, "traced_fraction": traced / view.traced.size,
                  "converged": traced == eligible, "restarted": not still, "batches": batches,
                  "saliency_rays": view.saliency_rays if not still else 0,
-                 "threshold": view.threshold, "reserve_ms": self.calibration.reserve_ms,
-                 "ray_us": self.calibration.ray_ms * 1e3, "timings_ms": timings}
+                 "threshold": view.threshold, "reserve_ms": self.calibration.reserve_for(self._coarse_left(view) == 0),
+                 "ray_us": self.calibration.ray_ms * 1e3,
+                 "unresolved": self.sampler.reconstruct_pass.last_unresolved if traced < eligible else 0,
+                 "timings_ms": timings}
         return image, stats
 
     def _new_view(self, camera, timings) -> _ViewState:
@@ -289,7 +337,7 @@ class FrameScheduler:
         view, cal = self._view, self.calibration
         lattice = lattice_mask(camera.height, camera.width, self.saliency_spacing)
         rows, cols = np.nonzero(lattice & view.eligible)
-        left = start + self.target_ms - cal.reserve_ms - self.clock.now()
+        left = start + self.target_ms - cal.sparse_reserve_ms - self.clock.now()
         if cal.batch_ms + cal.ray_ms * len(rows) > self.batch_share * left:
             timings["saliency"] = 0.0   # no time for it in this frame
             return
@@ -313,34 +361,65 @@ class FrameScheduler:
             def order():
                 _, p_patt = sampler.pattern(camera.height, camera.width)
                 p_ray = sampler.ray_priority(np.clip(view.p_feat, 0.0, 1.0), p_patt)
-                return priority_order(p_ray, view.eligible & ~view.traced, sampler.buckets, sampler.seed)
+                queue = priority_order(p_ray, view.eligible & ~view.traced, sampler.buckets, sampler.seed)
+                if not self.coarse_first:
+                    return queue
+                levels, _ = sampler.pattern(camera.height, camera.width)
+                coarse = levels.ravel()[queue] == 0
+                return np.concatenate([queue[coarse], queue[~coarse]])   # each part in queue order
             view.order, timings["priority"] = self._timed("priority", order)
-        deadline = start + self.target_ms - cal.reserve_ms
+        end = start + self.target_ms
         rays = batches = 0
         t_rays = self.clock.now()
         width = camera.width
         while view.cursor < len(view.order):
-            left = deadline - self.clock.now()
-            capacity = (left - cal.batch_ms) / cal.ray_ms
-            queued = len(view.order) - view.cursor
-            n = min(queued, int(self.batch_share * capacity))
-            if n < min(self.min_batch, queued):
-                if capacity < min(self.min_batch, queued) / self.batch_share:
-                    break
-                n = min(self.min_batch, queued)
+            t_batch = self.clock.now()
+            coarse_left = self._coarse_left(view)
+            n = 0
+            if self.coarse_first and coarse_left:
+                # The rest of the coarsest level (the queue's front) in one batch, if it fits with the
+                # smaller reserve that its completion buys; it may take all of that time, since a
+                # frame without it pays the larger reserve.
+                if cal.batch_ms + cal.coarse_ray_ms * coarse_left <= end - cal.reserve_ms - t_batch:
+                    n = coarse_left
+            if not n:
+                left = end - cal.reserve_for(coarse_left == 0) - t_batch
+                capacity = (left - cal.batch_ms) / cal.ray_ms
+                queued = len(view.order) - view.cursor
+                n = min(queued, int(self.batch_share * capacity))
+                if n < min(self.min_batch, queued):
+                    if capacity < min(self.min_batch, queued) / self.batch_share:
+                        break
+                    n = min(self.min_batch, queued)
             flat = view.order[view.cursor:view.cursor + n]
             rows, cols = flat // width, flat % width
-            colors, ms = self._trace(lists, camera, rows, cols)
+            colors, _ = self._trace(lists, camera, rows, cols)
             view.colors[rows, cols] = colors
             view.traced[rows, cols] = True
             view.cursor += n
             rays += n
             batches += 1
-            # Per-ray cost: slower batches count at once, faster ones slowly.
-            measured = max(1e-6, (ms - cal.batch_ms) / n)
-            cal.ray_ms = measured if measured > cal.ray_ms else 0.75 * cal.ray_ms + 0.25 * measured
+            # The whole batch, its bookkeeping on the host included (~0.7 ms at 256 x 256 here).
+            measured = max(1e-6, (self.clock.now() - t_batch - cal.batch_ms) / n)
+            if self.coarse_first and n == coarse_left:
+                cal.coarse_ray_ms = _follow(cal.coarse_ray_ms, measured)
+            else:
+                cal.ray_ms = _follow(cal.ray_ms, measured)
         timings["raycast"] = self.clock.now() - t_rays
         return rays, batches
+
+    def _note_reconstruction(self, coarse_complete: bool, ms: float) -> None:
+        """The reserves: ``reserve_margin`` times the slowest of the last ``RESERVE_WINDOW`` reconstructions."""
+        window, cal = self._reconstruct_ms[coarse_complete], self.calibration
+        window.append(ms)
+        if coarse_complete:
+            cal.reserve_ms = self.reserve_margin * max(window)
+        cal.sparse_reserve_ms = max(cal.reserve_ms, self.reserve_margin * max(self._reconstruct_ms[False]))
+
+    def _coarse_left(self, view) -> int:
+        """Object pixels of the coarsest pattern level not traced yet."""
+        s = self.sampler.coarse_spacing
+        return int(np.count_nonzero(view.eligible[::s, ::s] & ~view.traced[::s, ::s]))
 
     def _reactive(self, lists, camera, still, timings):
         view, sampler = self._view, self.sampler

@@ -158,6 +158,16 @@ def _view(view, vertices):
     return _normalize(to_eye), eye, forward, True
 
 
+def _view_key(view) -> bytes:
+    """Bytes that identify a view (a Camera's rays, or an eye position)."""
+    from ..scene.camera import Camera
+
+    if isinstance(view, Camera):
+        numbers = np.concatenate([view.eye, view.target, view.up, [view.fov_y, view.ortho_height]]).astype(np.float64)
+        return view.projection.encode() + numbers.tobytes()
+    return np.asarray(view, np.float64).tobytes()
+
+
 def view_terms(curv: Curvature, view):
     """Per-vertex view quantities for the view-dependent lines.
 
@@ -205,8 +215,23 @@ class FeatureLines:
         else:
             self.curvature = compute_curvature(mesh, faces, **curvature_options)
         self._cache = {}
+        self._last_view = (None, {})   # (view key, per-view results): contours and both radial lines share them
 
     # ---- view-dependent -------------------------------------------------------------------
+
+    def _per_view(self, view, name, compute):
+        """``compute()`` once per view: the three view-dependent kinds of a frame share n . v, k_r
+        and D_w k_r, and the two radial kinds the zero crossings of k_r."""
+        key = _view_key(view)
+        if self._last_view[0] != key:
+            self._last_view = (key, {})
+        results = self._last_view[1]
+        if name not in results:
+            results[name] = compute()
+        return results[name]
+
+    def _view_terms(self, view):
+        return self._per_view(view, "terms", lambda: view_terms(self.curvature, view))
 
     def _segments(self, crossings):
         P = self.curvature.vertices[self.curvature.faces]
@@ -215,7 +240,7 @@ class FeatureLines:
     def contours(self, view) -> LineSet:
         """Contours ``n . v = 0`` (the occluding contour generator plus its hidden parts)."""
         c = self.curvature
-        ndotv, _, _ = view_terms(c, view)
+        ndotv, _, _ = self._view_terms(view)
         cross = _zero_crossings(ndotv[c.faces])
         return LineSet("contours", self._segments(cross), np.ones(len(cross.face)), cross.face)
 
@@ -248,13 +273,17 @@ class FeatureLines:
 
     def _radial_zero_set(self, view, sign, threshold, kind):
         c = self.curvature
-        ndotv, kr, dwkr = view_terms(c, view)
-        cross = _zero_crossings(kr[c.faces])
+
+        def radial():
+            ndotv, kr, dwkr = self._view_terms(view)
+            cross = _zero_crossings(kr[c.faces])
+            front = (cross.interpolate(ndotv[c.faces]) > 0).all(axis=1)
+            return cross, front, cross.interpolate(dwkr[c.faces]).mean(axis=1), self._segments(cross)
+        cross, front, dwkr_mean, segments = self._per_view(view, "radial", radial)
         fs = c.feature_size
-        ends_ndotv = cross.interpolate(ndotv[c.faces])                  # (k, 2)
-        strength = sign * cross.interpolate(dwkr[c.faces]).mean(axis=1) * fs * fs
-        keep = (ends_ndotv > 0).all(axis=1) & (strength > threshold)
-        return LineSet(kind, self._segments(cross)[keep], strength[keep], cross.face[keep])
+        strength = sign * dwkr_mean * fs * fs
+        keep = front & (strength > threshold)
+        return LineSet(kind, segments[keep], strength[keep], cross.face[keep])
 
     def suggestive_contours(self, view, threshold: float = SUGGESTIVE_CONTOUR_THRESHOLD) -> LineSet:
         """Suggestive contours: ``k_r = 0`` with ``D_w k_r fs^2 > threshold`` on front faces (DeCarlo 2003)."""

@@ -29,6 +29,7 @@ BINDINGS = {
     "BINDING_DRR_TARGET": 18,  # DRR similarity: float per pixel, the X-ray image J
     "BINDING_DRR_SEED": 19,  # DRR similarity: float per pixel, dE/dI (the adjoint kernel's seed d_drr)
     "BINDING_NCC_PARTIALS": 20,  # DRR similarity: NCC_SUM_COUNT floats per work group (glsl/drr/ncc_sums.comp)
+    "BINDING_ADAPTIVE_UNRESOLVED": 21,  # adaptive reconstruction: uint, pixels no complete cell covers
 }
 
 #: Texture and image units.
@@ -43,6 +44,9 @@ UNITS = {
     "IMAGE_UNIT_ADAPTIVE_TARGET": 2,  # adaptive sampling: the pass's output image
     "IMAGE_UNIT_ADAPTIVE_SEEDS": 3,  # adaptive sampling: nearest-seed coordinates (jump flooding)
     "IMAGE_UNIT_ADAPTIVE_MASK": 4,  # adaptive sampling: per-pixel state (priority, or traced / background)
+    "IMAGE_UNIT_ADAPTIVE_ANCHORS": 5,  # adaptive reconstruction: anchor value per pixel (rgba32f)
+    "IMAGE_UNIT_ADAPTIVE_ANCHOR_STATE": 6,  # adaptive reconstruction: packed anchor states (r32i)
+    "IMAGE_UNIT_ADAPTIVE_UNRESOLVED": 7,  # adaptive reconstruction: 1 where no complete cell covers the pixel
 }
 
 #: Work-group sizes of the compute kernels.
