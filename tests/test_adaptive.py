@@ -82,23 +82,41 @@ def test_jump_flooding_equals_a_brute_force_distance_transform(glctx, shape, den
     assert jump_steps(23, 31) == [16, 8, 4, 2, 1, 2, 1]
 
 
-def test_bounded_jump_flooding_is_exact_within_its_reach(glctx):
-    # The feature falloff needs nearest seeds only up to its radius: fewer passes, same answer there.
-    from scipy import ndimage
+def falloff_reference(p_line, radius):
+    """p_feat by brute force: every object pixel against every feature pixel (numpy, float64)."""
+    ys, xs = np.nonzero(p_line > 0)
+    out = np.where(p_line < 0, -1.0, p_line).astype(np.float64)
+    for y, x in zip(*np.nonzero(p_line >= 0)):
+        d2 = (ys - y) ** 2 + (xs - x) ** 2
+        if not len(d2):
+            continue
+        nearest = d2 == d2.min()
+        p = p_line[ys[nearest], xs[nearest]].max()                  # as near: the higher priority
+        out[y, x] = max(out[y, x], p * max(0.0, 1.0 - np.sqrt(d2.min()) / radius))
+    return out
 
-    shape, reach = (96, 80), 6.0
-    seeds = np.random.default_rng(3).random(shape) < 0.003
-    nearest = JumpFloodPass(glctx).nearest(seeds.astype(np.float32), 0.5, reach=reach)
-    y, x = np.mgrid[0:shape[0], 0:shape[1]]
-    found = nearest[..., 0] >= 0
-    d2 = (nearest[..., 0] - x) ** 2 + (nearest[..., 1] - y) ** 2
-    reference = ndimage.distance_transform_edt(~seeds)
-    within = reference <= reach
-    assert found[within].all() and (d2[within] == np.round(reference[within] ** 2)).all()
-    assert found.sum() < found.size                                  # far pixels were not reached
-    assert jump_steps(256, 256, reach) == [4, 2, 1, 2, 1] and jump_steps(256, 256) == [128, 64, 32, 16, 8, 4, 2, 1, 2, 1]
-    with pytest.raises(GlvolError, match="reach"):
-        jump_steps(8, 8, -1.0)
+
+@pytest.mark.parametrize("shape, radius", [((31, 45), 6.0), ((20, 17), 2.5)])
+def test_feature_falloff_equals_a_brute_force_reference(glctx, shape, radius):
+    from glvol.adaptive.passes import FeatureFalloffPass
+
+    rng = np.random.default_rng(11)
+    color = np.full(shape + (3,), 255, np.uint8)                    # white: featureless object
+    color[:, :4] = (255, 0, 0)                                       # red: background
+    grey = rng.integers(0, 230, size=shape).astype(np.uint8)         # features of random priority
+    lines = rng.random(shape) < 0.03
+    lines[:, :4] = False
+    color[lines] = grey[lines, None]
+    color[:12, 4:23] = 255
+    color[5, 10] = color[5, 16] = 0                                  # two primaries 6 apart, nothing else near
+    p_line, p_feat = FeatureFalloffPass(glctx).apply(color, radius)
+    expected_line = 1.0 - color.mean(axis=2) / 255.0
+    expected_line[:, :4] = -1.0
+    np.testing.assert_allclose(p_line, expected_line, atol=1e-6)
+    np.testing.assert_allclose(p_feat, falloff_reference(p_line, radius), atol=2e-6)
+    assert p_feat[5, 13] == pytest.approx(max(0.0, 1.0 - 3.0 / radius))   # halfway between them
+    with pytest.raises(GlvolError, match="radius"):
+        FeatureFalloffPass(glctx).apply(color, -1.0)
 
 
 def test_reconstruction_is_exact_for_affine_images_at_every_pattern_prefix(glctx):
@@ -143,6 +161,101 @@ def test_reconstruction_hard_cases_odd_sizes_coarsest_level_only_and_nothing_tra
     one[10, 12] = STATE_TRACED
     np.testing.assert_allclose(recon.run(image, one), np.broadcast_to(image[10, 12], image.shape))
     assert not recon.run(image, np.full((h, w), STATE_UNTRACED)).any()     # nothing traced: 0
+
+
+def reconstruct_reference(colors, state, spacing=8):
+    """Diamond-square reconstruction (thesis 4.3.4) pixel by pixel in Python: the definition of
+    glsl/adaptive/reconstruct*.comp, written independently of its optimizations."""
+    h, w = state.shape
+    levels = pattern_levels(h, w, spacing)
+    KNOWN, ABSENT, MISSING = 0, 1, 2
+    inside = lambda x, y: 0 <= x < w and 0 <= y < h
+
+    def traced(x, y, allow):
+        if not inside(x, y):
+            return (ABSENT if allow else MISSING), None
+        if state[y, x] == STATE_BACKGROUND:
+            return ABSENT, None
+        return (KNOWN, colors[y, x]) if state[y, x] == STATE_TRACED else (MISSING, None)
+
+    def anchor(x, y, allow):
+        s, v = traced(x, y, allow)
+        if s != MISSING or not inside(x, y) or levels[y, x] == 0:
+            return s, v
+        m = int(levels[y, x])
+        d = spacing >> ((m - 1) // 2 + 1)
+        offsets = [(-d, -d), (d, -d), (-d, d), (d, d)] if m % 2 else [(-d, 0), (d, 0), (0, -d), (0, d)]
+        parents = [traced(x + ox, y + oy, allow) for ox, oy in offsets]
+        known = [v for s, v in parents if s == KNOWN]
+        if any(s == MISSING for s, _ in parents) or not known:
+            return MISSING, None
+        return KNOWN, np.mean(known, axis=0)
+
+    def cell(x, y, k):
+        if k % 2 == 0:
+            sp = spacing >> (k // 2)
+            x0, y0 = (x // sp) * sp, (y // sp) * sp
+            fx, fy = (x - x0) / sp, (y - y0) / sp
+            corners = [(x0, y0), (x0 + sp, y0), (x0, y0 + sp), (x0 + sp, y0 + sp)]
+        else:
+            d = spacing >> ((k - 1) // 2 + 1)
+            a, b = x + y, x - y
+            u0, v0 = a // (2 * d), b // (2 * d)
+            fx, fy = (a - 2 * d * u0) / (2 * d), (b - 2 * d * v0) / (2 * d)
+            corners = [(d * (u0 + v0), d * (u0 - v0)), (d * (u0 + 1 + v0), d * (u0 + 1 - v0)),
+                       (d * (u0 + v0 + 1), d * (u0 - v0 - 1)), (d * (u0 + v0 + 2), d * (u0 - v0))]
+        return corners, [(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy]
+
+    ty, tx = np.nonzero(state == STATE_TRACED)
+    out = np.zeros_like(colors)
+    for y, x in zip(*np.nonzero(state == STATE_UNTRACED)):
+        value = None
+        for allow in (False, True):
+            for k in range(int(levels[y, x]), -1, -1):
+                total, acc, complete = 0.0, 0.0, True
+                for (cx, cy), wgt in zip(*cell(x, y, k)):
+                    if wgt <= 0:
+                        continue
+                    s, v = anchor(cx, cy, allow)
+                    if s == MISSING:
+                        complete = False
+                        break
+                    if s == KNOWN:
+                        acc, total = acc + wgt * v, total + wgt
+                if complete and total > 0:
+                    value = acc / total
+                    break
+            if value is not None:
+                break
+        if value is None and len(ty):      # the nearest traced pixel, ties to the smaller (y, x)
+            d2 = (ty - y) ** 2 + (tx - x) ** 2
+            best = np.lexsort((tx, ty, d2))[0]
+            value = colors[ty[best], tx[best]]
+        out[y, x] = 0 if value is None else value
+    out[state == STATE_TRACED] = colors[state == STATE_TRACED]
+    return out
+
+
+def test_reconstruction_equals_a_pixel_by_pixel_reference(glctx):
+    # Non-affine colours, so that a cell of the wrong lattice shows; traced sets like a hard-mode
+    # frame's (coarse level + clusters of finer rays), random ones, background and odd sizes.
+    rng = np.random.default_rng(8)
+    recon = ReconstructPass(glctx)
+    for h, w in ((35, 42), (24, 24)):
+        colors = rng.random((h, w, 4)).astype(np.float32)
+        levels = pattern_levels(h, w)
+        y, x = np.mgrid[0:h, 0:w]
+        background = (x - 0.6 * w) ** 2 + (y - 0.4 * h) ** 2 < (0.25 * min(h, w)) ** 2
+        cluster = (np.abs(x - 9) < 5) & (np.abs(y - 10) < 6) & (rng.random((h, w)) < 0.6)
+        for traced in (levels == 0, (levels == 0) | cluster, (levels == 0) | (rng.random((h, w)) < 0.2),
+                       rng.random((h, w)) < 0.1, (levels <= 2) & (x < w // 2)):
+            for with_background in (False, True):
+                state = np.where(traced, STATE_TRACED, STATE_UNTRACED)
+                if with_background:
+                    state = np.where(background, STATE_BACKGROUND, state)
+                state = state.astype(np.float32)
+                np.testing.assert_allclose(recon.run(colors, state), reconstruct_reference(colors, state),
+                                           atol=2e-6, err_msg=f"{h}x{w}, background {with_background}")
 
 
 def test_reconstruction_without_a_cell_takes_the_nearest_traced_pixel_near_or_far(glctx):

@@ -8,6 +8,12 @@
 // coarser level first). The first cell whose corners are all known gives p's value; every
 // pixel does this on its own, so there is no dependency chain between levels.
 //
+// A complete cell of lattice k >= 2 has a corner of level k that is traced or background, or
+// built from parents of which one has level k - 1 and is traced or background; all of them lie
+// within COARSE_SPACING pixels of p. So the search starts at k = min(m, L + 1), L being the
+// finest level of a traced or background pixel in the 3 x 3 coarse tiles around p (tileLevels,
+// from the host): where only the coarsest level is traced, 2 lattices are tried instead of m + 1.
+//
 // Background pixels (no ray meets the scene) stay 0 and are left out of the weights, as are,
 // in a second try, corners outside the image (the first try refuses them, so cells inside the
 // image stay exact for affine images). A pixel with no complete cell takes the colour of its
@@ -18,8 +24,8 @@
 // that need it.
 //
 // Images: IMAGE_UNIT_ADAPTIVE_ANCHORS (rgba32f), IMAGE_UNIT_ADAPTIVE_ANCHOR_STATE (r32i),
-// IMAGE_UNIT_ADAPTIVE_TARGET (rgba32f output), IMAGE_UNIT_ADAPTIVE_UNRESOLVED (r32f, 1 where no
-// cell was complete). Buffer BINDING_ADAPTIVE_UNRESOLVED: uint count of those pixels.
+// IMAGE_UNIT_ADAPTIVE_MASK (r32i per coarse tile: L), IMAGE_UNIT_ADAPTIVE_TARGET (rgba32f
+// output), IMAGE_UNIT_ADAPTIVE_UNRESOLVED (r32f, 1 where no cell was complete). Buffer BINDING_ADAPTIVE_UNRESOLVED: uint count of those pixels.
 // Uniforms: searchNearby (bool, the coarsest level is traced). Defines: COARSE_SPACING (pattern.glsl).
 
 layout(local_size_x = ADAPTIVE_TILE, local_size_y = ADAPTIVE_TILE) in;
@@ -29,6 +35,7 @@ layout(local_size_x = ADAPTIVE_TILE, local_size_y = ADAPTIVE_TILE) in;
 
 layout(rgba32f, binding = IMAGE_UNIT_ADAPTIVE_ANCHORS) readonly uniform image2D anchorColor;
 layout(r32i, binding = IMAGE_UNIT_ADAPTIVE_ANCHOR_STATE) readonly uniform iimage2D anchorStates;
+layout(r32i, binding = IMAGE_UNIT_ADAPTIVE_MASK) readonly uniform iimage2D tileLevels;
 layout(rgba32f, binding = IMAGE_UNIT_ADAPTIVE_TARGET) writeonly uniform image2D reconstructed;
 layout(r32f, binding = IMAGE_UNIT_ADAPTIVE_UNRESOLVED) writeonly uniform image2D unresolved;
 layout(std430, binding = BINDING_ADAPTIVE_UNRESOLVED) buffer UnresolvedCount { uint unresolvedCount; };
@@ -100,9 +107,17 @@ void main() {
         color = imageLoad(anchorColor, p);
         resolved = true;
     }
-    int m = patternLevel(p);
+    ivec2 tile = p >> coarseShift();
+    ivec2 tiles = imageSize(tileLevels);
+    int finest = 0;
+    for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+            finest = max(finest, imageLoad(tileLevels, clamp(tile + ivec2(dx, dy), ivec2(0), tiles - 1)).r);
+        }
+    }
+    int kStart = min(patternLevel(p), finest + 1);
     for (int attempt = 0; attempt < 2 && !resolved; ++attempt) {
-        for (int k = m; k >= 0 && !resolved; --k) {
+        for (int k = kStart; k >= 0 && !resolved; --k) {
             resolved = interpolateCell(p, k, attempt == 1, color);
         }
     }

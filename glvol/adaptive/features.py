@@ -12,9 +12,9 @@ of the camera's viewport:
 4. Feature lines as GL lines (and their endpoints as one-pixel points, since the line rule
    leaves out pixels that short segments only touch), lowest priority first, in grey ``1 - priority`` (black for a
    primary feature of priority 1), depth-tested against the base meshes, no depth writes.
-5. Compute passes (``glsl/adaptive``): decode the colours to a line priority (-1 background,
-   0 featureless, else ``1 - luminance``), jump flooding from the feature pixels, and a linear
-   falloff ``p * max(0, 1 - d / falloff_radius)`` around them: ``p_feat``.
+5. Compute passes (:class:`.passes.FeatureFalloffPass`): decode the colours to a line priority
+   (-1 background, 0 featureless, else ``1 - luminance``) and spread the nearest feature's
+   priority with a linear falloff ``p * max(0, 1 - d / falloff_radius)`` around it: ``p_feat``.
 
 Feature meshes: the boundary of every material leaf whose surface or interior is visible
 (mesh scenes), and for volume leaves an iso-surface (marching cubes from scikit-image) at a
@@ -31,12 +31,11 @@ import numpy as np
 
 from ..errors import GlvolError, SceneError
 from ..features import FeatureLines
-from ..gl import layout
 from ..gl.context import GL_DEPTH_CLAMP, GLContext
 from ..gl.uniforms import mat4_uniform, set_uniforms
 from ..render.fraglist import clip_planes
 from ..scene.camera import Camera
-from .passes import JumpFloodPass, dispatch_2d
+from .passes import FeatureFalloffPass
 
 #: Feature priorities by kind (thesis 4.5: contours strong; ridges and the exterior silhouette
 #: medium; valleys, suggestive contours and highlights lower, "users tend to fully disable" them).
@@ -241,7 +240,7 @@ class FeatureFrame:
     segments : dict
         Segments drawn per kind.
     timings_ms : dict
-        ``lines`` (extraction on the host), ``draw`` (GL), ``falloff`` (decode + jump flooding).
+        ``lines`` (extraction on the host), ``draw`` (GL), ``falloff`` (decode + falloff passes).
     """
 
     color: np.ndarray
@@ -268,8 +267,6 @@ class FeatureBuffer:
 
     VERTEX = "adaptive/feature_mesh.vert"
     FRAGMENT = "adaptive/feature_color.frag"
-    DECODE = "adaptive/feature_decode.comp"
-    FALLOFF = "adaptive/feature_falloff.comp"
 
     def __init__(self, glctx: GLContext, feature_meshes: list, coverage=None, priorities=None,
                  falloff_radius: float = DEFAULT_FALLOFF_RADIUS):
@@ -280,7 +277,7 @@ class FeatureBuffer:
         if not (np.isfinite(falloff_radius) and falloff_radius >= 0):
             raise GlvolError(f"falloff_radius must be >= 0 pixels, got {falloff_radius!r}")
         self.falloff_radius = float(falloff_radius)
-        self.jump_flood = JumpFloodPass(glctx)
+        self.falloff = FeatureFalloffPass(glctx)
         self._size = None
         self._targets = None
         glctx.make_current()
@@ -383,7 +380,7 @@ class FeatureBuffer:
         t2 = time.perf_counter()
 
         p_line, p_feat = self._targets["p_line"], self._targets["p_feat"]
-        self._run_falloff(p_line, p_feat, size)
+        self.falloff.run(self._targets["color"], p_line, p_feat, self.falloff_radius)
         ctx.finish()
         t3 = time.perf_counter()
         w, h = size
@@ -391,24 +388,6 @@ class FeatureBuffer:
         read = lambda tex: np.frombuffer(tex.read(), np.float32).reshape(h, w)[::-1].copy()
         return FeatureFrame(color, read(p_line), read(p_feat), counts,
                             {"lines": (t1 - t0) * 1e3, "draw": (t2 - t1) * 1e3, "falloff": (t3 - t2) * 1e3})
-
-    def _run_falloff(self, p_line, p_feat, size):
-        ctx = self.glctx.ctx
-        units = layout.UNITS
-        decode, _ = self.glctx.programs.compute(self.DECODE)
-        self._targets["color"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_SOURCE"], read=True, write=False)
-        p_line.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_TARGET"], read=False, write=True)
-        dispatch_2d(decode, *size)
-        ctx.memory_barrier()
-        # Only features within the falloff radius matter: bounded jump flooding.
-        nearest = self.jump_flood.run(p_line, 0.0, reach=self.falloff_radius)
-        falloff, _ = self.glctx.programs.compute(self.FALLOFF)
-        p_line.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_MASK"], read=True, write=False)
-        nearest.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_SEEDS"], read=True, write=False)
-        p_feat.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_TARGET"], read=False, write=True)
-        set_uniforms(falloff, {"falloffRadius": self.falloff_radius})
-        dispatch_2d(falloff, *size)
-        ctx.memory_barrier()
 
     def _release_targets(self):
         if self._targets is not None:
@@ -420,7 +399,7 @@ class FeatureBuffer:
     def release(self):
         self.glctx.make_current()
         self._release_targets()
-        self.jump_flood.release()
+        self.falloff.release()
         for vbo, ibo in self._mesh_buffers:
             vbo.release()
             ibo.release()

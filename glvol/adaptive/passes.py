@@ -1,4 +1,4 @@
-"""GPU image passes of adaptive sampling: jump flooding and diamond-square reconstruction.
+"""GPU image passes of adaptive sampling: feature falloff, jump flooding and diamond-square reconstruction.
 
 Every pass runs ``ADAPTIVE_TILE`` x ``ADAPTIVE_TILE`` work groups (``glvol.gl.layout``) over
 images held as textures and bound as image units; textures are uploaded and read back in
@@ -16,7 +16,7 @@ from ..errors import GlvolError
 from ..gl import layout
 from ..gl.context import GLContext
 from ..gl.uniforms import set_uniforms
-from .pattern import COARSE_SPACING, _check_spacing
+from .pattern import COARSE_SPACING, _check_spacing, pattern_levels
 
 #: Ray state values of the reconstruction's mask image.
 STATE_BACKGROUND, STATE_UNTRACED, STATE_TRACED = -1.0, 0.0, 1.0
@@ -43,18 +43,9 @@ class PingPong:
         self.back.release()
 
 
-def jump_steps(width: int, height: int, reach: float = None) -> list:
-    """Step lengths of jump flooding with two extra passes: N/2, N/4, ..., 1, then 2, 1 ("JFA+2").
-
-    Steps k, k/2, ..., 1 carry a seed at most 2k - 1 pixels, so when only seeds within ``reach``
-    pixels matter (the feature falloff), N is lowered to the power of two above ``reach``: a
-    6-pixel falloff needs 4, 2, 1, 2, 1 (5 passes) instead of 10 at 256 x 256.
-    """
+def jump_steps(width: int, height: int) -> list:
+    """Step lengths of jump flooding with two extra passes: N/2, N/4, ..., 1, then 2, 1 ("JFA+2")."""
     n = 1 << max(0, math.ceil(math.log2(max(width, height, 1))))
-    if reach is not None:
-        if not (np.isfinite(reach) and reach >= 0):
-            raise GlvolError(f"jump flooding reach must be >= 0 pixels, got {reach!r}")
-        n = min(n, 1 << math.ceil(math.log2(reach + 1)))
     steps = []
     k = n // 2
     while k >= 1:
@@ -66,10 +57,9 @@ def jump_steps(width: int, height: int, reach: float = None) -> list:
 class JumpFloodPass:
     """Nearest seed pixel of every pixel by jump flooding (``glsl/adaptive/jfa_*.comp``).
 
-    ``run(source, threshold, reach=None)`` takes an r32f texture (seeds where the value exceeds
+    ``run(source, threshold)`` takes an r32f texture (seeds where the value exceeds
     ``threshold``) and returns the rg32i texture of nearest-seed coordinates, (-1, -1) where the
-    image has no seed (or, with ``reach``, may have none within ``reach`` pixels: fewer passes,
-    :func:`jump_steps`). The result is the exact Euclidean nearest seed in all but rare
+    image has no seed. The result is the exact Euclidean nearest seed in all but rare
     configurations (Rong and Tan 2006; the two extra passes remove most of those).
     """
 
@@ -81,7 +71,7 @@ class JumpFloodPass:
         self._seeds = None
         self._size = None
 
-    def run(self, source, threshold: float = 0.0, reach: float = None):
+    def run(self, source, threshold: float = 0.0):
         ctx = self.glctx.ctx
         size = source.size
         if self._size != size:
@@ -97,7 +87,7 @@ class JumpFloodPass:
         set_uniforms(seed_program, {"seedThreshold": float(threshold)})
         dispatch_2d(seed_program, *size)
         ctx.memory_barrier()
-        for step in jump_steps(*size, reach):
+        for step in jump_steps(*size):
             self._seeds.front.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_SEEDS"], read=True, write=False)
             self._seeds.back.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_TARGET"], read=False, write=True)
             set_uniforms(step_program, {"jumpStep": int(step)})
@@ -106,7 +96,7 @@ class JumpFloodPass:
             self._seeds.swap()
         return self._seeds.front
 
-    def nearest(self, values: np.ndarray, threshold: float = 0.0, reach: float = None) -> np.ndarray:
+    def nearest(self, values: np.ndarray, threshold: float = 0.0) -> np.ndarray:
         """Host convenience: (H, W) float array in, (H, W, 2) int32 nearest-seed (x, y) out."""
         values = np.ascontiguousarray(values, np.float32)
         if values.ndim != 2:
@@ -114,7 +104,7 @@ class JumpFloodPass:
         self.glctx.make_current()
         tex = self.glctx.ctx.texture((values.shape[1], values.shape[0]), 1, values.tobytes(), dtype="f4")
         try:
-            out = self.run(tex, threshold, reach)
+            out = self.run(tex, threshold)
             return np.frombuffer(out.read(), np.int32).reshape(values.shape[0], values.shape[1], 2).copy()
         finally:
             tex.release()
@@ -122,6 +112,75 @@ class JumpFloodPass:
     def release(self):
         if self._seeds is not None:
             self._seeds.release()
+
+
+class FeatureFalloffPass:
+    """Line priorities and their falloff from an encoded feature buffer (thesis 4.3.1).
+
+    ``run(color, p_line, p_feat, radius)``: ``color`` the rgba8 feature buffer texture; writes
+    the r32f textures ``p_line`` (-1 background, 0 featureless, else the line's priority) and
+    ``p_feat`` (the nearest feature pixel's priority ``p`` spread as ``p max(0, 1 - d / radius)``,
+    or the pixel's own if higher; ties between equally near features go to the higher priority).
+    Two passes, rows then columns (``glsl/adaptive/feature_rows.comp``, ``feature_falloff.comp``):
+    the exact nearest feature within ``floor(radius)`` pixels with 2 (2 floor(radius) + 1) loads per
+    pixel (a 6-pixel radius at 256 x 256: ~2 ms here, against ~6 ms for bounded jump flooding).
+    """
+
+    ROWS = "adaptive/feature_rows.comp"
+    FALLOFF = "adaptive/feature_falloff.comp"
+
+    def __init__(self, glctx: GLContext):
+        self.glctx = glctx
+        self._rows = None
+
+    def run(self, color, p_line, p_feat, radius: float) -> None:
+        if not (np.isfinite(radius) and radius >= 0):
+            raise GlvolError(f"falloff radius must be >= 0 pixels, got {radius!r}")
+        ctx = self.glctx.ctx
+        size = color.size
+        if self._rows is None or self._rows.size != size:
+            if self._rows is not None:
+                self._rows.release()
+            self._rows = ctx.texture(size, 2, dtype="f4")
+        units = layout.UNITS
+        reach = int(math.floor(radius))
+        rows, _ = self.glctx.programs.compute(self.ROWS)
+        color.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_SOURCE"], read=True, write=False)
+        p_line.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_MASK"], read=False, write=True)
+        self._rows.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_SEEDS"], read=False, write=True)
+        set_uniforms(rows, {"falloffReach": reach})
+        dispatch_2d(rows, *size)
+        ctx.memory_barrier()
+        falloff, _ = self.glctx.programs.compute(self.FALLOFF)
+        p_line.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_MASK"], read=True, write=False)
+        self._rows.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_SEEDS"], read=True, write=False)
+        p_feat.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_TARGET"], read=False, write=True)
+        set_uniforms(falloff, {"falloffRadius": float(radius), "falloffReach": reach})
+        dispatch_2d(falloff, *size)
+        ctx.memory_barrier()
+
+    def apply(self, color: np.ndarray, radius: float):
+        """Host convenience: (H, W, 3) uint8 feature colours in, ``(p_line, p_feat)`` (H, W) float32 out."""
+        color = np.asarray(color)
+        if color.ndim != 3 or color.shape[2] != 3 or color.dtype != np.uint8:
+            raise GlvolError(f"feature colours must be an (H, W, 3) uint8 image, got {color.shape} {color.dtype}")
+        h, w = color.shape[:2]
+        self.glctx.make_current()
+        ctx = self.glctx.ctx
+        rgba = np.concatenate([color, np.full((h, w, 1), 255, np.uint8)], axis=2)
+        textures = [ctx.texture((w, h), 4, np.ascontiguousarray(rgba).tobytes(), dtype="f1"),
+                    ctx.texture((w, h), 1, dtype="f4"), ctx.texture((w, h), 1, dtype="f4")]
+        try:
+            self.run(*textures, radius)
+            return tuple(np.frombuffer(t.read(), np.float32).reshape(h, w).copy() for t in textures[1:])
+        finally:
+            for t in textures:
+                t.release()
+
+    def release(self):
+        if self._rows is not None:
+            self._rows.release()
+            self._rows = None
 
 
 class ReconstructPass:
@@ -151,6 +210,8 @@ class ReconstructPass:
         self._textures = None
         self._size = None
         self._count = None
+        self._levels = None
+        self._tiles = None
         self.last_unresolved = 0
         self.last_coarse_complete = False
         # Compiled now, so that no frame pays for it (the fallback is needed only now and then).
@@ -207,6 +268,8 @@ class ReconstructPass:
         cells, _ = self.glctx.programs.compute(self.CELLS, defines)
         self.last_coarse_complete = self.coarse_complete(state)
         set_uniforms(cells, {"searchNearby": self.last_coarse_complete})
+        tile_levels = self._tile_levels(state)
+        tile_levels.bind_to_image(units["IMAGE_UNIT_ADAPTIVE_MASK"], read=True, write=False)
         t["anchors"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_ANCHORS"], read=True, write=False)
         t["anchor_state"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_ANCHOR_STATE"], read=True, write=False)
         t["out"].bind_to_image(units["IMAGE_UNIT_ADAPTIVE_TARGET"], read=False, write=True)
@@ -227,6 +290,25 @@ class ReconstructPass:
         result = np.frombuffer(t["out"].read(), np.float32).reshape(h, w, 4)
         return result[..., :c].copy()
 
+    def _tile_levels(self, state: np.ndarray):
+        """r32i texture, per coarse tile: the finest pattern level of a traced or background pixel."""
+        s = self.coarse_spacing
+        h, w = state.shape
+        th, tw = -(-h // s), -(-w // s)
+        if self._levels is None or self._levels.shape != (h, w):
+            self._levels = pattern_levels(h, w, s)
+        known = np.where(state != STATE_UNTRACED, self._levels, 0).astype(np.int32)
+        padded = np.zeros((th * s, tw * s), np.int32)
+        padded[:h, :w] = known
+        finest = np.ascontiguousarray(padded.reshape(th, s, tw, s).max(axis=(1, 3)))
+        ctx = self.glctx.ctx
+        if self._tiles is None or self._tiles.size != (tw, th):
+            if self._tiles is not None:
+                self._tiles.release()
+            self._tiles = ctx.texture((tw, th), 1, dtype="i4")
+        self._tiles.write(finest.tobytes())
+        return self._tiles
+
     def coarse_complete(self, state: np.ndarray) -> bool:
         """Whether every object pixel of the coarsest pattern level is traced."""
         coarse = state[::self.coarse_spacing, ::self.coarse_spacing]
@@ -242,9 +324,10 @@ class ReconstructPass:
     def release(self):
         self.jump_flood.release()
         self._release_textures()
-        if self._count is not None:
-            self._count.release()
-            self._count = None
+        for obj in (self._count, self._tiles):
+            if obj is not None:
+                obj.release()
+        self._count = self._tiles = None
 
 
 def upscale_bilinear(image: np.ndarray, height: int, width: int) -> np.ndarray:
