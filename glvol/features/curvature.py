@@ -247,11 +247,13 @@ class Curvature:
             self._feature_size = min(1.0 / k90, radius) if k90 > 0 else radius
         return self._feature_size
 
-    def dcurv_along(self, directions: np.ndarray) -> np.ndarray:
-        """(n,) cubic form ``C(x, x, x)`` for tangent vectors ``directions`` (n, 3), 1 / mesh units^2."""
-        u = _dot(directions, self.pdir1)
-        v = _dot(directions, self.pdir2)
-        a, b, c, d = self.dcurv.T
+    def dcurv_along(self, directions: np.ndarray, index=None) -> np.ndarray:
+        """(n,) cubic form ``C(x, x, x)`` for tangent vectors ``directions`` (n, 3), 1 / mesh units^2
+        (or at the vertices ``index`` only, one direction each)."""
+        at = slice(None) if index is None else index
+        u = _dot(directions, self.pdir1[at])
+        v = _dot(directions, self.pdir2[at])
+        a, b, c, d = self.dcurv[at].T
         return a * u ** 3 + 3 * b * u * u * v + 3 * c * u * v * v + d * v ** 3
 
 

@@ -107,7 +107,14 @@ class _Crossings:
 
     def interpolate(self, corner_values):
         """Values at both endpoints from per-corner values (m, 3, ...) -> (k, 2, ...)."""
-        cv = corner_values[self.face]
+        return self._between(corner_values[self.face])
+
+    def at(self, vertex_values, faces):
+        """Values at both endpoints from per-vertex values (n, ...) of the mesh ``faces`` -> (k, 2, ...)
+        (only the crossing faces' corners are gathered)."""
+        return self._between(vertex_values[faces[self.face]])
+
+    def _between(self, cv):
         k = np.arange(len(self.face))
         lone = cv[k, self.lone][:, None]
         other = np.stack([cv[k, self.other[:, 0]], cv[k, self.other[:, 1]]], axis=1)
@@ -183,13 +190,23 @@ def view_terms(curv: Curvature, view):
     """
     v, _, _, _ = _view(view, curv.vertices)
     ndotv = _dot(curv.normals, v)
-    w = v - ndotv[:, None] * curv.normals
-    u1, u2 = _dot(w, curv.pdir1), _dot(w, curv.pdir2)
+    return (ndotv, *_radial_terms(curv, v, ndotv))
+
+
+def _radial_terms(curv: Curvature, v, ndotv, index=None, derivative: bool = True):
+    """``(kr, dwkr)`` of :func:`view_terms` at the vertices ``index`` (default all); ``dwkr`` is
+    None without ``derivative``."""
+    at = slice(None) if index is None else index
+    ndotv = ndotv[at]
+    w = v[at] - ndotv[:, None] * curv.normals[at]
+    u1, u2 = _dot(w, curv.pdir1[at]), _dot(w, curv.pdir2[at])
+    kr = curv.k1[at] * u1 * u1 + curv.k2[at] * u2 * u2
+    if not derivative:
+        return kr, None
     w2 = u1 * u1 + u2 * u2
-    kr = curv.k1 * u1 * u1 + curv.k2 * u2 * u2
-    cwww = curv.dcurv_along(w)
-    dwkr = np.divide(cwww, w2, out=np.zeros_like(w2), where=w2 > TANGENT_EPS) + 2.0 * curv.gaussian * ndotv
-    return ndotv, kr, dwkr
+    cwww = curv.dcurv_along(w, index)
+    dwkr = np.divide(cwww, w2, out=np.zeros_like(w2), where=w2 > TANGENT_EPS) + 2.0 * curv.gaussian[at] * ndotv
+    return kr, dwkr
 
 
 # ---- the extractor -------------------------------------------------------------------------
@@ -230,18 +247,16 @@ class FeatureLines:
             results[name] = compute()
         return results[name]
 
-    def _view_terms(self, view):
-        return self._per_view(view, "terms", lambda: view_terms(self.curvature, view))
+    def _ndotv(self, view):
+        return self._per_view(view, "ndotv", lambda: _dot(self.curvature.normals, _view(view, self.curvature.vertices)[0]))
 
     def _segments(self, crossings):
-        P = self.curvature.vertices[self.curvature.faces]
-        return crossings.interpolate(P)
+        return crossings.at(self.curvature.vertices, self.curvature.faces)
 
     def contours(self, view) -> LineSet:
         """Contours ``n . v = 0`` (the occluding contour generator plus its hidden parts)."""
         c = self.curvature
-        ndotv, _, _ = self._view_terms(view)
-        cross = _zero_crossings(ndotv[c.faces])
+        cross = _zero_crossings(self._ndotv(view)[c.faces])
         return LineSet("contours", self._segments(cross), np.ones(len(cross.face)), cross.face)
 
     def exterior_silhouette(self, view) -> LineSet:
@@ -275,10 +290,15 @@ class FeatureLines:
         c = self.curvature
 
         def radial():
-            ndotv, kr, dwkr = self._view_terms(view)
-            cross = _zero_crossings(kr[c.faces])
-            front = (cross.interpolate(ndotv[c.faces]) > 0).all(axis=1)
-            return cross, front, cross.interpolate(dwkr[c.faces]).mean(axis=1), self._segments(cross)
+            # k_r everywhere (its zero set), D_w k_r only at the corners of the faces it crosses.
+            v, _, _, _ = _view(view, c.vertices)
+            ndotv = self._ndotv(view)
+            cross = _zero_crossings(_radial_terms(c, v, ndotv, derivative=False)[0][c.faces])
+            corners = np.unique(c.faces[cross.face])
+            dwkr = np.zeros(len(c.vertices))
+            dwkr[corners] = _radial_terms(c, v, ndotv, corners)[1]
+            front = (cross.at(ndotv, c.faces) > 0).all(axis=1)
+            return cross, front, cross.at(dwkr, c.faces).mean(axis=1), self._segments(cross)
         cross, front, dwkr_mean, segments = self._per_view(view, "radial", radial)
         fs = c.feature_size
         strength = sign * dwkr_mean * fs * fs
