@@ -8,6 +8,8 @@ import sys
 import warnings
 from pathlib import Path
 
+import numpy as np
+
 
 def _backend_arg(p):
     p.add_argument("--backend", choices=["auto", "egl", "osmesa"], default=None,
@@ -40,7 +42,48 @@ def _render_args(p):
     p.add_argument("--repeat", type=int, default=1, help="render N times and report the median frame time")
     p.add_argument("--print-shader", action="store_true", help="write the final ray-kernel GLSL to stdout")
     p.add_argument("--bits", type=int, choices=[8, 16], default=8, help="PNG bits per channel")
+    p.add_argument("--rays", type=float, metavar="N",
+                   help="adaptive sampling (thesis Ch. 4): trace only N rays (a share of the pixels if N <= 1), "
+                        "highest feature/pattern priority first, and reconstruct the rest")
+    p.add_argument("--threshold", type=float, metavar="T",
+                   help="adaptive sampling in threshold mode: rays with priority above T (-alpha_00) and every "
+                        "primary feature pixel")
+    p.add_argument("--feature-buffer", metavar="PATH", help="adaptive: also write the feature buffer image")
+    _adaptive_args(p)
     _backend_arg(p)
+
+
+def _adaptive_args(p):
+    p.add_argument("--priorities", metavar="KIND=P,...",
+                   help="adaptive: feature priorities in [0, 1] over the defaults (contours, exterior_silhouette, "
+                        "ridges, valleys, suggestive_contours, suggestive_highlights), e.g. ridges=0,valleys=0.5")
+    p.add_argument("--falloff-radius", type=float, help="adaptive: priority falloff around features, pixels (default 6)")
+    p.add_argument("--iso-level", type=float,
+                   help="adaptive: iso-value of the volumes' feature meshes (default: from the histogram and TF)")
+    p.add_argument("--simplify-faces", type=int, help="adaptive: faces of the simplified iso-surfaces (default 20000)")
+
+
+def _sampler_options(args) -> dict:
+    from glvol.errors import GlvolError
+
+    options = {}
+    if args.priorities:
+        try:
+            options["priorities"] = {k.strip(): float(v) for k, v in (item.split("=") for item in args.priorities.split(","))}
+        except ValueError:
+            raise GlvolError(f"--priorities must read KIND=P[,KIND=P...], got {args.priorities!r}") from None
+    for key in ("falloff_radius", "simplify_faces"):
+        if getattr(args, key) is not None:
+            options[key] = getattr(args, key)
+    if args.iso_level is not None:
+        options["iso_levels"] = args.iso_level
+    return options
+
+
+def _with_viewport(camera, args):
+    if args.width or args.height:
+        return camera.with_viewport(args.width or camera.width, args.height or camera.height)
+    return camera
 
 
 def _options_from(args, base: dict):
@@ -68,8 +111,9 @@ def _render_and_write(scene, camera, options, args):
 
     check_image_path(args.output)  # before a long render, not after
 
-    if args.width or args.height:
-        camera = camera.with_viewport(args.width or camera.width, args.height or camera.height)
+    camera = _with_viewport(camera, args)
+    if args.rays is not None or args.threshold is not None:
+        return _render_adaptive_and_write(scene, camera, options, args)
     peel = getattr(args, "renderer", "fraglist") == "depthpeel"
     renderer = (glvol.DepthPeelingRenderer if peel else glvol.FragmentListRenderer)(scene, options, backend=args.backend)
     try:
@@ -94,6 +138,47 @@ def _render_and_write(scene, camera, options, args):
     return result
 
 
+def _render_adaptive_and_write(scene, camera, options, args):
+    import glvol
+    from glvol.adaptive import AdaptiveSampler
+    from glvol.errors import GlvolError
+    from glvol.imageio import check_image_path
+
+    if args.renderer != "fraglist":
+        raise GlvolError("adaptive sampling (--rays, --threshold) traces pixel lists: it needs --renderer fraglist")
+    if args.rays is not None and args.threshold is not None:
+        raise GlvolError("give one of --rays (sorted mode) and --threshold (threshold mode), not both")
+    if args.feature_buffer:
+        check_image_path(args.feature_buffer)
+    pixels = camera.width * camera.height
+    budget = None
+    if args.rays is not None:
+        if not args.rays > 0:
+            raise GlvolError(f"--rays must be > 0 (a count, or a share of the pixels <= 1), got {args.rays}")
+        budget = int(round(args.rays * pixels)) if args.rays <= 1 else int(args.rays)
+    renderer = glvol.FragmentListRenderer(scene, options, backend=args.backend)
+    sampler = AdaptiveSampler(renderer, **_sampler_options(args))
+    try:
+        results = [sampler.render(camera, budget_rays=budget, threshold=args.threshold)
+                   for _ in range(max(1, args.repeat))]
+        result = results[-1]
+        glvol.write_image(args.output, result.image, scene.background, bits=args.bits)
+        if args.feature_buffer:
+            frame = sampler.feature_buffer.render(camera)
+            rgba = np.concatenate([frame.color / 255.0, np.ones(frame.color.shape[:2] + (1,))], axis=2)
+            glvol.write_image(args.feature_buffer, rgba, bits=8)
+    finally:
+        sampler.release()
+        renderer.release()
+    st, t = result.stats, result.timings_ms
+    print(f"glvol: {camera.width}x{camera.height} adaptive ({st['mode']}): {st['rays']} rays = "
+          f"{100 * st['ray_fraction']:.1f} % of the pixels, {st['feature_pixels']} feature pixels; frame "
+          f"{statistics.median(r.timings_ms['total'] for r in results):.1f} ms (median of {len(results)}; features "
+          f"{t['features']:.1f}, priority {t['priority']:.1f}, fragments {t['fragments']:.1f}, ray cast "
+          f"{t['raycast']:.1f}, reconstruction {t['reconstruct']:.1f} ms) -> {args.output}", file=sys.stderr)
+    return result
+
+
 def cmd_render(args):
     import glvol
 
@@ -103,6 +188,52 @@ def cmd_render(args):
     if ("width" in sf.render or "height" in sf.render) and not (args.width or args.height):
         camera = camera.with_viewport(sf.render.get("width", camera.width), sf.render.get("height", camera.height))
     _render_and_write(sf.scene, camera, _options_from(args, render_opts), args)
+
+
+def cmd_orbit(args):
+    import glvol
+    from glvol.adaptive import deadline_report, image_errors
+    from glvol.errors import GlvolError
+
+    if (args.scene is None) == (not args.demo):
+        raise GlvolError("orbit: give a scene file or --demo (one of them)")
+    if args.demo:
+        demo = glvol.demo_scene()
+        scene, camera, base = demo.scene, demo.camera, demo.render_options
+    else:
+        sf = glvol.load_scene(args.scene)
+        scene, camera = sf.scene, sf.camera or sf.scene.default_camera()
+        base = {k: v for k, v in sf.render.items() if k not in ("width", "height")}
+    camera = _with_viewport(camera, args)
+    if not (args.every >= 0 and args.still >= 0):
+        raise GlvolError(f"--every and --still must be >= 0, got {args.every} and {args.still}")
+    out_dir = Path(args.output) if args.output else None
+    cameras = glvol.orbit(camera, args.frames, args.step)
+    renderer = glvol.FragmentListRenderer(scene, _options_from(args, base), backend=args.backend)
+    scheduler = glvol.frame_scheduler(renderer, args.target_ms, args.schedule, **_sampler_options(args))
+    records = []
+    try:
+        for i, cam in enumerate(cameras + [cameras[-1]] * args.still):
+            image, st = scheduler.frame(cam)
+            record = {"frame": i, **{k: v for k, v in st.items() if k != "timings_ms"}, "timings_ms": st["timings_ms"]}
+            if args.compare:
+                record["ssim"] = image_errors(image, renderer.render(cam).image)["ssim"]
+            records.append(record)
+            if out_dir is not None and args.every and (i % args.every == 0 or i >= len(cameras)):
+                glvol.write_image(out_dir / f"frame_{i:04d}.png", image, scene.background)
+    finally:
+        scheduler.release()
+        renderer.release()
+    report = deadline_report(records[:len(cameras)])
+    ssim = f", median SSIM {np.median([r['ssim'] for r in records]):.4f} against full renders" if args.compare else ""
+    print(f"glvol: orbit {len(cameras)} frames at {camera.width}x{camera.height}, {args.schedule} mode, target "
+          f"{args.target_ms:g} ms: median {report['median_ms']:.1f} ms, max {report['max_ms']:.1f} ms, "
+          f"{report['over']} over ({report['over_percent']:.1f} %), worst overrun {report['worst_overrun_ms']:.1f} ms, "
+          f"{report['ray_percent']:.1f} % rays per frame{ssim}", file=sys.stderr)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({"report": report, "frames": records}, indent=1, default=float))
+    return 0
 
 
 def cmd_demo(args):
@@ -201,6 +332,25 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="render the built-in demo scene")
     _render_args(p)
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("orbit", help="a rotating camera at a guaranteed frame time (adaptive sampling, thesis 4.4)")
+    p.add_argument("scene", nargs="?", help="scene file (.toml); or --demo")
+    p.add_argument("--demo", action="store_true", help="orbit the built-in demo scene")
+    p.add_argument("--target-ms", type=float, required=True, help="frame time to hold, ms")
+    p.add_argument("--schedule", choices=["hard", "reactive"], default="hard",
+                   help="hard: ray batches until the deadline; reactive: alpha_00 steered by the frame times")
+    p.add_argument("--frames", type=int, default=200, help="frames of the orbit (default 200)")
+    p.add_argument("--step", type=float, default=1.8, help="degrees per frame about the camera's up (default 1.8)")
+    p.add_argument("--still", type=int, default=0, help="frames at the last view afterwards (progressive refinement)")
+    p.add_argument("-o", "--output", metavar="DIR", help="write frames as DIR/frame_NNNN.png")
+    p.add_argument("--every", type=int, default=1, help="with -o: write every N-th frame (default 1; 0 none)")
+    p.add_argument("--compare", action="store_true", help="also render each frame in full and report the SSIM")
+    p.add_argument("--json", metavar="PATH", help="per-frame stats and the deadline report as JSON")
+    p.add_argument("--width", type=int, help="viewport width in pixels")
+    p.add_argument("--height", type=int, help="viewport height in pixels")
+    _adaptive_args(p)
+    _backend_arg(p)
+    p.set_defaults(func=cmd_orbit)
 
     p = sub.add_parser("info", help="OpenGL vendor, renderer, version and the limits glvol relies on")
     p.add_argument("--json", action="store_true")

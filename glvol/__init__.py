@@ -9,7 +9,7 @@ from .gl.context import create_context, shared_context
 from .imageio import read_exr, read_png, write_image
 from .render import DepthPeelingRenderer, FragmentListRenderer, RenderOptions, RenderResult, render
 from .scene import (CSGNode, Camera, Difference, Intersection, Leaf, Light, Material, Mesh, Phong, Scene, Surface,
-                    TransferFunction, Union, Volume)
+                    TransferFunction, Union, Volume, orbit)
 
 __version__ = "0.1.0"
 
@@ -26,6 +26,20 @@ def register(ct, xrays, carms, init_pose, options=None, **kwargs):
     return _register(ct, xrays, carms, init_pose, options, **kwargs)
 
 
+def render_adaptive(renderer, camera, budget_rays=None, threshold=None, **sampler_options):
+    """Feature-guided adaptive frame (thesis Ch. 4): :func:`glvol.adaptive.render_adaptive`."""
+    from .adaptive import render_adaptive as _render_adaptive
+
+    return _render_adaptive(renderer, camera, budget_rays, threshold, **sampler_options)
+
+
+def frame_scheduler(renderer, target_ms, mode="hard", **options):
+    """Adaptive frames at a guaranteed frame time (thesis 4.4): a :class:`glvol.adaptive.FrameScheduler`."""
+    from .adaptive import FrameScheduler
+
+    return FrameScheduler(renderer, target_ms, mode, **options)
+
+
 def load_scene(path):
     """Load a TOML scene file: a :class:`glvol.scene.io.SceneFile` (scene, camera, render options)."""
     from .scene.io import load_scene as _load
@@ -38,5 +52,6 @@ __all__ = [
     "Surface", "TransferFunction", "Union", "Volume", "FragmentListRenderer", "DepthPeelingRenderer", "RenderOptions", "RenderResult",
     "render", "GlvolError", "SceneError", "MeshError", "ShaderError", "UnsupportedContextError",
     "FragmentOverflowError", "DeviceLimitError", "DemoScene", "demo_scene", "create_context", "shared_context",
-    "read_exr", "read_png", "write_image", "device_info", "load_scene", "register",
+    "read_exr", "read_png", "write_image", "device_info", "load_scene", "register", "render_adaptive",
+    "frame_scheduler", "orbit",
 ]

@@ -158,6 +158,28 @@ def test_hard_mode_traces_the_coarsest_level_first_when_that_buys_the_smaller_re
     assert plain.frame(cameras[0])[1]["rays"] == 0
 
 
+def test_orbit_turns_the_eye_about_the_target_and_the_deadline_report_counts_overruns():
+    from glvol.adaptive import deadline_report
+    from glvol.scene import orbit
+
+    camera = Camera(eye=(10, 0, 3), target=(1, 0, 3), up=(0, 0, 1), width=32, height=24)
+    cams = orbit(camera, 201, 1.8)
+    assert np.allclose(cams[0].eye, camera.eye) and np.allclose(cams[200].eye, camera.eye)   # a full turn
+    step = [np.degrees(np.arccos(np.clip(np.dot(a.eye - a.target, b.eye - b.target) / 81.0, -1, 1)))
+            for a, b in zip(cams, cams[1:])]
+    assert np.allclose(step, 1.8) and all(c.width == 32 and np.allclose(c.up, (0, 0, 1)) for c in cams)
+    with pytest.raises(GlvolError, match="at least one frame"):
+        orbit(camera, 0)
+    stats = [{"frame_ms": t, "target_ms": 10.0, "ray_fraction": 0.25, "unresolved": u}
+             for t, u in ((8.0, 0), (12.5, 0), (9.9, 3), (10.0, 0))]
+    report = deadline_report(stats)
+    assert report["over"] == 1 and report["over_percent"] == 25.0 and report["worst_overrun_ms"] == 2.5
+    assert report["max_ms"] == 12.5 and report["ray_percent"] == 25.0 and report["unresolved_frames"] == 1
+    assert deadline_report(stats, 20.0)["worst_overrun_ms"] == 0.0
+    with pytest.raises(GlvolError, match="at least one frame"):
+        deadline_report([])
+
+
 # ---- reactive mode (thesis 4.4) --------------------------------------------------------------
 
 

@@ -133,6 +133,55 @@ def test_mip_on_a_volume_scene(glctx, tmp_path, capsys):
     assert img[12, 12].max() > 0.5 > img[0, 0].max()  # bright centre, dark corner
 
 
+# ---- adaptive sampling and the orbit (thesis Ch. 4) --------------------------------
+
+
+def test_render_adaptive_writes_the_reconstruction_and_the_feature_buffer(glctx, tmp_path, capsys):
+    full, part, features = tmp_path / "full.exr", tmp_path / "part.exr", tmp_path / "features.png"
+    size = ["--width", "48", "--height", "48"]
+    assert main(["render", CSG_CUT, "-o", str(full), *size]) == 0
+    assert main(["render", CSG_CUT, "-o", str(part), *size, "--rays", "0.15", "--feature-buffer", str(features),
+                 "--priorities", "ridges=0,valleys=0"]) == 0
+    err = capsys.readouterr().err
+    assert "adaptive (sorted 346): 346 rays = 15.0 %" in err        # of 2304 pixels; ~650 meet the scene
+    a, b = read_exr(part), read_exr(full)
+    assert 0 < np.abs(a - b).mean() < 0.02                         # close to the full render, not equal
+    buffer = read_png(features)
+    red = (buffer[..., 0] > 0.9) & (buffer[..., 1] < 0.1)
+    assert 0.2 < red.mean() < 0.95 and (buffer[..., :3].max(axis=2) < 0.1).any()   # background and black contours
+    # All rays: the full render exactly.
+    assert main(["render", CSG_CUT, "-o", str(part), *size, "--rays", "1.0"]) == 0
+    np.testing.assert_array_equal(read_exr(part), b)
+
+
+def test_render_adaptive_option_errors(glctx, tmp_path, capsys):
+    out = str(tmp_path / "out.png")
+    assert main(["render", CSG_CUT, "-o", out, "--rays", "100", "--renderer", "depthpeel"]) == 2
+    assert "--renderer fraglist" in error_line(capsys.readouterr().err)
+    assert main(["render", CSG_CUT, "-o", out, "--rays", "100", "--priorities", "creases=1"]) == 2
+    assert "unknown feature kind 'creases'" in error_line(capsys.readouterr().err)
+    assert main(["render", CSG_CUT, "-o", out, "--rays", "100", "--priorities", "contours"]) == 2
+    assert "KIND=P" in error_line(capsys.readouterr().err)
+    assert main(["render", CSG_CUT, "-o", out, "--rays", "-1"]) == 2
+    assert "--rays must be > 0" in error_line(capsys.readouterr().err)
+    assert not pathlib.Path(out).exists()
+
+
+def test_orbit_holds_a_loose_frame_time_and_writes_frames_and_a_report(glctx, tmp_path, capsys):
+    report_path, frames = tmp_path / "orbit.json", tmp_path / "frames"
+    assert main(["orbit", CSG_CUT, "--target-ms", "2000", "--frames", "4", "--step", "5", "--still", "1",
+                 "--width", "40", "--height", "40", "--compare", "--json", str(report_path), "-o", str(frames),
+                 "--every", "2"]) == 0
+    err = capsys.readouterr().err
+    assert "orbit 4 frames at 40x40, hard mode, target 2000 ms" in err and "0 over" in err
+    data = json.loads(report_path.read_text())
+    assert data["report"]["frames"] == 4 and data["report"]["over"] == 0 and len(data["frames"]) == 5
+    assert all(f["ssim"] > 0.999 for f in data["frames"])            # 2 s: every ray of a 40 x 40 frame fits
+    assert sorted(p.name for p in frames.iterdir()) == ["frame_0000.png", "frame_0002.png", "frame_0004.png"]
+    assert main(["orbit", "--target-ms", "50"]) == 2
+    assert "scene file or --demo" in error_line(capsys.readouterr().err)
+
+
 # ---- error paths -------------------------------------------------------------------
 
 

@@ -15,7 +15,7 @@ from .pattern import (COARSE_SPACING, RayPriority, finest_level, pattern_levels,
                       select_sorted, select_threshold)
 from .sampler import AdaptiveResult, AdaptiveSampler, image_errors, render_adaptive, render_regular
 from .saliency import saliency_priority, spectral_residual
-from .schedule import FrameScheduler, ModelClock, WallClock
+from .schedule import FrameScheduler, ModelClock, WallClock, deadline_report
 from .temporal import TemporalBaseline, blend_frames, first_hit_depth, warp_frame
 
 __all__ = ["DEFAULT_FALLOFF_RADIUS", "DEFAULT_PRIORITIES", "FEATURE_KINDS", "FeatureBuffer", "FeatureFrame",
@@ -23,5 +23,5 @@ __all__ = ["DEFAULT_FALLOFF_RADIUS", "DEFAULT_PRIORITIES", "FEATURE_KINDS", "Fea
            "ReconstructPass", "upscale_bilinear", "COARSE_SPACING", "RayPriority", "finest_level", "pattern_levels",
            "pattern_priority", "priority_order", "select_sorted", "select_threshold", "AdaptiveResult", "AdaptiveSampler",
            "image_errors", "render_adaptive", "render_regular", "saliency_priority", "spectral_residual",
-           "FrameScheduler", "ModelClock", "WallClock", "TemporalBaseline", "blend_frames", "first_hit_depth",
+           "FrameScheduler", "ModelClock", "WallClock", "deadline_report", "TemporalBaseline", "blend_frames", "first_hit_depth",
            "warp_frame"]

@@ -51,6 +51,8 @@ DEFAULT_PRIORITIES = {
 FEATURE_KINDS = tuple(DEFAULT_PRIORITIES)
 #: Radius of the linear priority falloff around feature pixels, pixels.
 DEFAULT_FALLOFF_RADIUS = 6.0
+#: Marching cubes of a surface that is simplified anyway visits about this many voxels at most.
+MARCHING_VOXELS = 2_000_000
 #: glPolygonOffset(factor, units) of the base mesh: behind its own lines, in front of what it hides.
 DEPTH_OFFSET = (1.0, 1.0)
 
@@ -166,14 +168,22 @@ def default_iso_level(volume, transfer_function, bins: int = 128) -> float:
     return float(0.5 * (edges[first] + centres[peak]))
 
 
+def marching_step(shape, simplify_faces) -> int:
+    """Voxel step of marching cubes: 1, or, for a surface simplified anyway, the step that
+    visits at most :data:`MARCHING_VOXELS` voxels (a 512 x 512 x 133 CT: step 3, 58 -> ~4 s)."""
+    if simplify_faces is None:
+        return 1
+    return max(1, int(round((float(np.prod(shape)) / MARCHING_VOXELS) ** (1.0 / 3.0))))
+
+
 def iso_surface(volume, level: float, world_from_voxel=None, simplify_faces: int = None, taubin_steps: int = 10,
-                name: str = "iso-surface") -> FeatureMesh:
+                name: str = "iso-surface", step: int = None) -> FeatureMesh:
     """Closed iso-surface of ``volume`` at ``level`` in world mm (thesis 4.6.2).
 
     Marching cubes (scikit-image) on the volume padded by one voxel of its minimum, so the
-    surface closes at the volume's faces; then, when ``simplify_faces`` is given, Taubin
-    smoothing, quadric simplification to about that many faces and Taubin smoothing again
-    (pymeshlab).
+    surface closes at the volume's faces, on every ``step``-th voxel (default
+    :func:`marching_step`); then, when ``simplify_faces`` is given, Taubin smoothing, quadric
+    simplification to about that many faces and Taubin smoothing again (pymeshlab).
     """
     from skimage.measure import marching_cubes
 
@@ -182,7 +192,10 @@ def iso_surface(volume, level: float, world_from_voxel=None, simplify_faces: int
     if not lo < level < hi:
         raise SceneError(f"iso level {level} of volume {volume.name!r} lies outside its value range ({lo}, {hi})")
     data = np.pad(volume.data.astype(np.float32), 1, mode="constant", constant_values=float(lo))
-    verts, faces, _, _ = marching_cubes(data, float(level))
+    step = marching_step(volume.shape, simplify_faces) if step is None else int(step)
+    if step < 1:
+        raise SceneError(f"marching cubes step must be >= 1 voxel, got {step}")
+    verts, faces, _, _ = marching_cubes(data, float(level), step_size=step)
     verts = verts - 1.0
     if simplify_faces is not None and len(faces) > simplify_faces:
         import pymeshlab

@@ -461,3 +461,24 @@ class FrameScheduler:
 
     def release(self) -> None:
         self.sampler.release()
+
+
+def deadline_report(stats: list, target_ms: float = None) -> dict:
+    """Deadline report of a sequence of frames (``FrameScheduler.frame`` stats, thesis 4.4).
+
+    ``frames``, ``target_ms``, ``median_ms`` / ``max_ms`` frame time, ``over`` (frames over the
+    target), ``over_percent``, ``worst_overrun_ms`` (0 when none), ``ray_percent`` (mean share of
+    the viewport's pixels traced per frame) and ``unresolved_frames`` (frames that needed the
+    whole-image nearest-traced fallback).
+    """
+    if not stats:
+        raise GlvolError("a deadline report needs at least one frame")
+    target = float(stats[0]["target_ms"] if target_ms is None else target_ms)
+    times = np.array([st["frame_ms"] for st in stats], float)
+    over = times > target
+    return {"frames": len(stats), "target_ms": target, "median_ms": float(np.median(times)),
+            "max_ms": float(times.max()), "over": int(over.sum()), "over_percent": 100.0 * float(over.mean()),
+            "worst_overrun_ms": float(max(0.0, (times - target).max())),
+            "ray_percent": 100.0 * float(np.mean([st["ray_fraction"] for st in stats])),
+            "unresolved_frames": int(sum(st.get("unresolved", 0) > 0 for st in stats))}
+

@@ -122,6 +122,29 @@ class Camera:
         return origins, d @ rot.T
 
 
+def orbit(camera: Camera, frames: int, degrees_per_frame: float = 1.8, axis=None) -> list:
+    """A rotating camera: ``frames`` copies of ``camera`` whose eye turns about the target by
+    ``degrees_per_frame`` each (the thesis's 200 frames per turn at 1.8), around ``axis`` (world,
+    default the camera's up vector). The first frame is ``camera``'s own view.
+    """
+    from .transform import rotation
+
+    frames = int(frames)
+    if frames < 1:
+        raise SceneError(f"an orbit needs at least one frame, got {frames}")
+    if not np.isfinite(degrees_per_frame):
+        raise SceneError(f"orbit step must be finite degrees, got {degrees_per_frame!r}")
+    axis = camera.up if axis is None else _vec3(axis, "orbit axis")
+    if np.linalg.norm(axis) == 0:
+        raise SceneError("orbit axis must not be zero")
+    out = []
+    for k in range(frames):
+        turn = rotation(axis, k * float(degrees_per_frame))[:3, :3]
+        out.append(Camera(camera.target + turn @ (camera.eye - camera.target), camera.target, turn @ camera.up,
+                          camera.fov_y, camera.projection, camera.ortho_height, camera.width, camera.height))
+    return out
+
+
 LIGHT_KINDS = ("directional", "point", "headlight")
 
 
