@@ -1,21 +1,42 @@
 """``glvol bench adaptive``: feature-guided adaptive sampling vs regular subsampling (thesis 4.5, 4.7).
 
-For each scene and ray fraction (of the viewport's pixels), the same number of rays is spent
-two ways: feature-guided (feature buffer, Eq. 4.2 priorities in sorted mode, diamond-square
-reconstruction; ``glvol.adaptive``) and regular subsampling (a lower-resolution render with
-bilinear upscaling). Both are compared with the full-resolution render of the same renderer:
-AAPD, RMSE and SSIM (Fig. 4.4), and timed (median ms; the step times of Table 4.1: feature
-buffer, ray cast, reconstruction). Scenes: opaque meshes with sharp silhouettes on a slab that
-fills the frame, and a volume phantom whose feature mesh is an iso-surface, each seen from
-``views`` cameras on an orbit. ``win`` is the share of views where guided beats regular on SSIM.
-FLIP is not computed (``flip-evaluator`` is not a dependency).
+Section "quality" (thesis 4.5, Fig. 4.4): for each scene and ray fraction (``FRACTIONS``, of the
+viewport's pixels; 100 % traces every ray and must equal the full render), the same number of
+rays is spent several ways, each compared with the full-resolution render of the same renderer
+by AAPD, RMSE, SSIM and FLIP (:func:`glvol.adaptive.image_errors`; FLIP is empty without
+``flip-evaluator``) and timed (median ms; the step times of Table 4.1: feature buffer, ray
+cast, reconstruction). Methods (the ``method`` column):
+
+- ``guided``: feature-guided sampling with the default priority table (every feature kind;
+  feature buffer, Eq. 4.2 priorities in sorted mode, diamond-square reconstruction;
+  :mod:`glvol.adaptive`);
+- ``guided: <kind>``: one row per kind of :data:`glvol.adaptive.FEATURE_KINDS`, that kind alone
+  at its default priority (the per-feature curves of Fig. 4.4; the exterior silhouette is
+  drawn since contours are off);
+- ``regular``: regular subsampling (a lower-resolution render with bilinear upscaling).
+
+``SSIM win`` / ``FLIP win`` are the shares of views where a guided method beats regular (for
+regular: 1 - those of ``guided``). Scenes: opaque synthetic meshes with sharp silhouettes on a
+slab that fills the frame; a synthetic volume; the CGAL bunny, armadillo and fandisk (simplified
+to at most 20000 faces; ``--quick``: fandisk alone, 5000 faces); the chest CT (soft tissue +
+bone, and bone alone) and the MNI152 T1 (the brain, and its white matter), two transfer
+functions each, shaded (Phong and a headlight), block-averaged to an edge of 128 voxels (256
+``--full``; not in ``--quick``), their feature mesh an iso-surface simplified to 20000 faces.
+Meshes that are not installed are skipped with a note row; volumes fall back to phantoms (the
+``source`` of each record says which). Each scene is seen from ``views`` cameras evenly spaced
+on a turn (2 / 4 / 8 for ``--quick`` / default / ``--full``: a subset of the 200 frames of the
+thesis's rotating camera). The rows ``mean of N`` average the scenes' medians per method and
+fraction (the averaged curves of Fig. 4.4); plot them against the log of ``rays``. Records also
+carry ``segments`` (feature lines drawn) and ``feature_pixels``: a kind that finds no lines on
+a surface samples like the pattern alone.
 
 Section "frame time" (thesis 4.4, Fig. 4.6, the deadline report): a rotating camera (1.8 degrees a
-frame, the thesis's 200 frames per turn; ``frames`` of them) and then a few frames at a still view,
+frame, the thesis's 200 frames per turn; all 200, 8 in ``--quick``) and then a few frames at a still view,
 rendered by :class:`glvol.adaptive.FrameScheduler` in hard and reactive mode for target frame times
 given as fractions of the full render's median time (``x0.5`` is the "half the full frame time" of
 the issue) and in ms. Per row: achieved median and worst frame time (wall clock), share of frames
-over the target and the worst overrun, mean share of pixels traced per frame, median AAPD / SSIM
+over the target and the worst overrun, mean share of pixels traced per frame, the median fixed
+cost of a frame (feature buffer, fragment lists, priorities) and of its reconstruction, median AAPD / SSIM
 against the full render of each frame, and the SSIM of the last still frame (progressive
 refinement). Baselines at the ray count of the first hard row that traced rays and met every
 deadline: regular subsampling, frame
@@ -25,12 +46,15 @@ bunny and armadillo, and the chest CT (shaded, block-averaged) where installed.
 from __future__ import annotations
 
 import statistics
+import sys
 import time
 
 import numpy as np
 
 from .. import datasets
-from ..adaptive import AdaptiveSampler, FrameScheduler, TemporalBaseline, image_errors, render_regular
+from ..adaptive import (DEFAULT_PRIORITIES, FEATURE_KINDS, AdaptiveSampler, FrameScheduler, TemporalBaseline,
+                        deadline_report, image_errors, render_regular, scene_feature_meshes)
+from ..errors import GlvolError
 from ..gl.context import shared_context
 from ..render.fraglist import FragmentListRenderer
 from ..render.options import RenderOptions
@@ -44,11 +68,13 @@ COLUMNS = [("scene", "scene"), ("viewport", "viewport"), ("fraction", "ray %"), 
            ("median_ms", "total ms"), ("features_ms", "features ms"), ("raycast_ms", "raycast ms"),
            ("reconstruct_ms", "reconstr. ms"), ("full_ms", "full render ms")]
 
-FRACTIONS = (0.06, 0.12, 0.25, 0.5, 1.0)
+#: Ray fractions of the quality section (1.0: every ray, equal to the full render).
+FRACTIONS = (0.06, 0.10, 0.25, 0.5, 1.0)
 
 FRAME_COLUMNS = [("scene", "scene"), ("viewport", "viewport"), ("frames", "frames"), ("method", "method"),
                  ("budget", "target"), ("target_ms", "target ms"), ("median_ms", "median ms"), ("max_ms", "max ms"),
                  ("over", "over %"), ("worst_overrun_ms", "worst overrun ms"), ("ray_percent", "rays %"),
+                 ("fixed_ms", "fixed ms"), ("reconstruct_ms", "reconstr. ms"),
                  ("aapd", "AAPD"), ("ssim", "SSIM"), ("still_ssim", "still SSIM"), ("full_ms", "full render ms")]
 
 
@@ -93,45 +119,153 @@ def zoomed_orbit(scene: Scene, size: int, views: int, zoom: float, elevation_deg
     return out
 
 
-def compare(renderer, sampler, regular_renderer, cameras, fractions, repeats: int) -> list:
-    """Guided vs regular records, medians over views, for one scene."""
-    per = {}
+def kind_priorities(kind: str) -> dict:
+    """The priority table that enables feature ``kind`` alone, at its default priority.
+
+    With contours at 0 the exterior silhouette is drawn (``FeatureBuffer._hidden`` skips it only
+    under contours of at least its priority), so every kind of :data:`FEATURE_KINDS` gets lines.
+    """
+    if kind not in DEFAULT_PRIORITIES:
+        raise GlvolError(f"unknown feature kind {kind!r}; known: {', '.join(FEATURE_KINDS)}")
+    return {k: (DEFAULT_PRIORITIES[k] if k == kind else 0.0) for k in FEATURE_KINDS}
+
+
+def quality_samplers(renderer, kinds=FEATURE_KINDS, simplify_faces: int = 20000, **options) -> dict:
+    """Method name -> :class:`AdaptiveSampler` of the quality section, for one renderer.
+
+    ``"guided"``: the default priority table (all kinds); ``"guided: <kind>"``: only that kind
+    (:func:`kind_priorities`). The samplers share one list of feature meshes (the iso-surfaces
+    are extracted and the curvature of each mesh computed once). ``options`` are further
+    :class:`AdaptiveSampler` parameters.
+    """
+    meshes = scene_feature_meshes(renderer.scene, options.pop("iso_levels", None), simplify_faces)
+    samplers = {"guided": AdaptiveSampler(renderer, feature_meshes=meshes, **options)}
+    for kind in kinds:
+        samplers[f"guided: {kind}"] = AdaptiveSampler(renderer, priorities=kind_priorities(kind),
+                                                      feature_meshes=meshes, **options)
+    return samplers
+
+
+def _median(xs) -> float:
+    return float(statistics.median(xs))
+
+
+def _win_shares(errors, baseline) -> tuple:
+    """(SSIM win, FLIP win): shares of views where ``errors`` beat ``baseline`` (ties at a perfect
+    image count as wins); FLIP win None without FLIP values."""
+    ssim = float(np.mean([e["ssim"] > b["ssim"] or e["ssim"] == b["ssim"] == 1.0 for e, b in zip(errors, baseline)]))
+    if any(e["flip"] is None for e in errors + baseline):
+        return ssim, None
+    flip = float(np.mean([e["flip"] < b["flip"] or e["flip"] == b["flip"] == 0.0 for e, b in zip(errors, baseline)]))
+    return ssim, flip
+
+
+def _error_medians(errors) -> dict:
+    out = {k: _median([e[k] for e in errors]) for k in ("aapd", "rmse", "ssim")}
+    out["flip"] = _median([e["flip"] for e in errors]) if all(e["flip"] is not None for e in errors) else None
+    return out
+
+
+def compare(renderer, samplers: dict, regular_renderer, cameras, fractions, repeats: int = 1,
+            warmup: bool = True) -> list:
+    """Quality records of one scene: every sampler and regular subsampling per ray fraction.
+
+    Parameters
+    ----------
+    renderer : FragmentListRenderer
+        Gives the full-resolution reference of every camera (rendered twice, the second timed)
+        and traces the samplers' rays.
+    samplers : dict
+        Method name -> :class:`AdaptiveSampler` over ``renderer`` (:func:`quality_samplers`).
+    regular_renderer : FragmentListRenderer
+        The same scene for :func:`render_regular` (its own buffers at the low viewports).
+    cameras : list of Camera
+        The views; records are medians over them.
+    fractions : sequence of float
+        Ray budgets as fractions of the viewport's pixels, in (0, 1].
+    repeats : int
+        Timed renders per method, view and fraction (errors from the last).
+    warmup : bool
+        One untimed render per method, view and fraction first (no first-use allocation in the
+        times).
+
+    Returns
+    -------
+    list of dict
+        Per fraction: one record per sampler (``method`` its name), then ``"regular"``, with
+        ``fraction`` (%), ``rays``, ``aapd``, ``rmse``, ``ssim``, ``flip`` (None without
+        flip-evaluator), ``win`` / ``flip_win`` (share of views where the method beats
+        regular; for regular: 1 - that of ``"guided"``), median step times (ms), ``full_ms``
+        and ``views``.
+    """
+    if not samplers:
+        raise GlvolError("compare needs at least one sampler")
+    bad = [f for f in fractions if not 0.0 < f <= 1.0]
+    if bad:
+        raise GlvolError(f"ray fractions must lie in (0, 1], got {bad}")
+    results = {(f, m): [] for f in fractions for m in [*samplers, "regular"]}  # -> [(errors, [timed results])]
     full_ms = []
     for camera in cameras:
-        full = renderer.render(camera)
+        renderer.render(camera)
         full = renderer.render(camera)  # second render: no first-frame allocation in the time
         full_ms.append(full.timings_ms["total"])
         pixels = camera.width * camera.height
         for fraction in fractions:
             rays = max(1, int(round(fraction * pixels)))
-            sampler.render(camera, budget_rays=rays)  # warm-up at this ray count and viewport
-            render_regular(regular_renderer, camera, rays)
-            guided = [sampler.render(camera, budget_rays=rays) for _ in range(repeats)]
+            if warmup:
+                render_regular(regular_renderer, camera, rays)
             regular = [render_regular(regular_renderer, camera, rays) for _ in range(repeats)]
-            g_err = image_errors(guided[-1].image, full.image)
-            r_err = image_errors(regular[-1][0], full.image)
-            per.setdefault(fraction, []).append((g_err, r_err, guided, regular))
+            results[fraction, "regular"].append((image_errors(regular[-1][0], full.image), regular))
+            for method, sampler in samplers.items():
+                if warmup:
+                    sampler.render(camera, budget_rays=rays)  # at this ray count and viewport
+                guided = [sampler.render(camera, budget_rays=rays) for _ in range(repeats)]
+                results[fraction, method].append((image_errors(guided[-1].image, full.image), guided))
     out = []
-    for fraction, rows in per.items():
-        wins = float(np.mean([g["ssim"] > r["ssim"] or (g["ssim"] == r["ssim"] == 1.0) for g, r, _, _ in rows]))
-        has_flip = all(g["flip"] is not None for g, _, _, _ in rows)
-        flip_wins = float(np.mean([g["flip"] < r["flip"] or g["flip"] == r["flip"] == 0.0 for g, r, _, _ in rows])) \
-            if has_flip else None
-        med = lambda xs: float(statistics.median(xs))
-        g_t = [x.timings_ms for _, _, gs, _ in rows for x in gs]
-        r_t = [x[2] for _, _, _, rs in rows for x in rs]
-        common = {"fraction": 100 * fraction, "full_ms": med(full_ms), "views": len(rows)}
-        out.append({**common, "method": "guided", "rays": med([gs[-1].stats["rays"] for _, _, gs, _ in rows]),
-                    **{k: med([g[k] for g, _, _, _ in rows]) for k in ("aapd", "rmse", "ssim")}, "win": wins,
-                    "flip": med([g["flip"] for g, _, _, _ in rows]) if has_flip else None, "flip_win": flip_wins,
-                    "median_ms": med([t["total"] for t in g_t]), "features_ms": med([t["features"] for t in g_t]),
-                    "raycast_ms": med([t["raycast"] for t in g_t]), "reconstruct_ms": med([t["reconstruct"] for t in g_t])})
-        out.append({**common, "method": "regular", "rays": med([rs[-1][1]["rays"] for _, _, _, rs in rows]),
-                    **{k: med([r[k] for _, r, _, _ in rows]) for k in ("aapd", "rmse", "ssim")}, "win": 1 - wins,
-                    "flip": med([r["flip"] for _, r, _, _ in rows]) if has_flip else None,
-                    "flip_win": 1 - flip_wins if has_flip else None,
-                    "median_ms": med([t["total"] for t in r_t]), "raycast_ms": med([t["raycast"] for t in r_t]),
-                    "reconstruct_ms": med([t["reconstruct"] for t in r_t])})
+    for fraction in fractions:
+        common = {"fraction": 100 * fraction, "full_ms": _median(full_ms), "views": len(cameras)}
+        regular_errors = [e for e, _ in results[fraction, "regular"]]
+        wins = {}
+        for method in samplers:
+            rows = results[fraction, method]
+            errors = [e for e, _ in rows]
+            wins[method] = _win_shares(errors, regular_errors)
+            t = [r.timings_ms for _, rs in rows for r in rs]
+            last = [rs[-1].stats for _, rs in rows]
+            out.append({**common, "method": method, "rays": _median([st["rays"] for st in last]),
+                        **_error_medians(errors), "win": wins[method][0], "flip_win": wins[method][1],
+                        "segments": _median([sum(st["segments"].values()) for st in last]),
+                        "feature_pixels": _median([st["feature_pixels"] for st in last]),
+                        **{f"{step}_ms": _median([x[step] for x in t])
+                           for step in ("features", "raycast", "reconstruct")},
+                        "median_ms": _median([x["total"] for x in t])})
+        rows = results[fraction, "regular"]
+        t = [r[2] for _, rs in rows for r in rs]
+        versus = wins.get("guided", next(iter(wins.values())))
+        out.append({**common, "method": "regular", "rays": _median([rs[-1][1]["rays"] for _, rs in rows]),
+                    **_error_medians(regular_errors), "win": 1 - versus[0],
+                    "flip_win": None if versus[1] is None else 1 - versus[1],
+                    **{f"{step}_ms": _median([x[step] for x in t]) for step in ("raycast", "reconstruct")},
+                    "median_ms": _median([x["total"] for x in t])})
+    return out
+
+
+def mean_over_scenes(records: list) -> list:
+    """Per method and ray fraction, the mean of the scenes' medians (the averaged curves of
+    Fig. 4.4); ``scene`` is ``"mean of N"``."""
+    groups = {}
+    for r in records:
+        if r.get("rays") is not None:
+            groups.setdefault((r["viewport"], r["fraction"], r["method"]), []).append(r)
+    out = []
+    for (viewport, fraction, method), rows in groups.items():
+        mean = {}
+        for key in ("rays", "aapd", "rmse", "ssim", "win", "flip", "flip_win", "median_ms", "features_ms",
+                    "raycast_ms", "reconstruct_ms", "full_ms"):
+            values = [r.get(key) for r in rows]
+            mean[key] = None if any(v is None for v in values) else float(np.mean(values))
+        out.append({"section": "quality", "scene": f"mean of {len(rows)}", "viewport": viewport, "fraction": fraction,
+                    "method": method, **mean, "source": ", ".join(r["scene"] for r in rows)})
     return out
 
 
@@ -163,6 +297,96 @@ def frame_time_scenes(quick: bool, full: bool) -> list:
     return out
 
 
+def bone_tf() -> TransferFunction:
+    """CT bone only (HU): transparent below 200 HU, opaque cortical bone from about 1000 HU."""
+    return TransferFunction([[-1000, 1, 0.95, 0.85, 0.0], [200, 1, 0.95, 0.85, 0.0], [400, 1, 0.93, 0.82, 0.4],
+                             [1000, 1, 1, 0.95, 0.9]], name="bone")
+
+
+def white_matter_tf(color) -> TransferFunction:
+    """T1 MRI, relative units: only the brightest band (white matter of the MNI152 template)."""
+    return TransferFunction([[0.0, *color, 0.0], [0.75, *color, 0.0], [0.85, *color, 0.3], [1.0, *color, 0.5]],
+                            relative=True, name="white matter")
+
+
+def _shaded_volume(volume, tf, name) -> Scene:
+    return Scene([Leaf(volume=volume, transfer_function=tf, shading=Phong(0.3, 0.6, 0.2, 20), name=name)],
+                 lights=[Light("headlight")])
+
+
+def quality_scenes(quick: bool, full: bool):
+    """Yield (name, scene, zoom, sampler options, source) of the quality section.
+
+    The synthetic meshes and volume; the CGAL bunny, armadillo and fandisk (``--quick``: fandisk
+    alone), simplified to at most 20000 faces (5000 quick); the chest CT and the MNI152 T1, block-averaged
+    to an edge of 128 voxels (256 ``--full``), each with two transfer functions (CT: soft tissue +
+    bone and bone alone; T1: the brain and its white matter). A mesh that is not installed is
+    skipped: its tuple has ``scene`` None and the install hint as ``source``. Volumes fall back to
+    phantoms (:mod:`glvol.bench.scenes`), which their ``source`` says.
+    """
+    faces = 5000 if quick else 20000
+    yield "meshes", mesh_scene(), 1.7, {}, "synthetic"
+    yield "volume", volume_scene(48 if quick else 96), 1.5, {}, "synthetic"
+    for name in ("fandisk",) if quick else ("bunny", "armadillo", "fandisk"):
+        try:
+            mesh = datasets.mesh(name)
+        except datasets.DatasetMissing as exc:
+            yield name, None, None, None, str(exc)
+            continue
+        if len(mesh.faces) > faces:  # never subdivided: fandisk's sharp edges would round off
+            mesh = bench_scenes.simplified(mesh, faces, f"{name}-{faces}")
+        yield name, mesh_leaf_scene(mesh, name), 1.3, {}, f"{name}: real (CGAL), {len(mesh.faces)} faces"
+    if quick:
+        return
+    edge = 256 if full else 128
+    options = {"simplify_faces": faces}
+    color = bench_scenes.COLORS[0]
+    volumes = (("chest CT", "chest", bench_scenes.chest_ct,
+                (("soft tissue + bone", bench_scenes.ct_tf()), ("bone", bone_tf()))),
+               ("MNI T1", "t1", lambda edge, sources: bench_scenes.mni("t1", edge, sources),
+                (("brain", bench_scenes.mr_tf(color)), ("white matter", white_matter_tf(color)))))
+    for title, leaf, load, tfs in volumes:
+        sources = []
+        volume = load(edge, sources)  # one volume, loaded once, for both transfer functions
+        source = f"{sources[-1]} -> {volume.shape}"
+        phantom = " (phantom)" if "phantom" in source else ""
+        for label, tf in tfs:
+            yield f"{title}{phantom} / {label}", _shaded_volume(volume, tf, leaf), 1.3, options, source
+
+
+def run_quality(glctx, quick: bool, full: bool, scenes=None, size: int = None, views: int = None,
+                kinds=FEATURE_KINDS, fractions=FRACTIONS) -> list:
+    """Records of the quality section (see the module docstring).
+
+    ``scenes`` replaces :func:`quality_scenes` (an iterable of its tuples); ``size`` (pixels),
+    ``views``, ``kinds`` (the per-kind rows) and ``fractions`` replace the tier's values.
+    """
+    size = size or (128 if quick else 512 if full else 256)
+    views = views or (2 if quick else 8 if full else 4)
+    repeats = 1 if quick else 3
+    records = []
+    device = glctx.info.get("renderer")
+    for name, scene, zoom, options, source in (quality_scenes(quick, full) if scenes is None else scenes):
+        if scene is None:
+            print(f"note: quality scene {name!r} skipped: {source}", file=sys.stderr)
+            records.append({"section": "quality", "scene": name, "method": "skipped: not installed", "source": source,
+                            "device": device})
+            continue
+        renderer = FragmentListRenderer(scene, RenderOptions(), glctx)
+        regular_renderer = FragmentListRenderer(scene, RenderOptions(), glctx)
+        samplers = quality_samplers(renderer, kinds, **options)
+        feature_meshes = [f"{m.name}: {len(m.faces)} faces" for m in samplers["guided"].feature_buffer.feature_meshes]
+        cameras = zoomed_orbit(scene, size, views, zoom)
+        for r in compare(renderer, samplers, regular_renderer, cameras, fractions, repeats, warmup=repeats > 1):
+            records.append({"section": "quality", "scene": name, "viewport": f"{size}x{size}", "source": source,
+                            "feature_meshes": feature_meshes, "device": device, **r})
+        for sampler in samplers.values():
+            sampler.release()
+        renderer.release()
+        regular_renderer.release()
+    return records + mean_over_scenes(records)
+
+
 def _still_ssim(frames, camera, run_frame, reference) -> float:
     image = None
     for _ in range(frames):
@@ -186,17 +410,18 @@ def frame_time_rows(renderer, sampler, cameras, fulls, budgets, still_frames) ->
                 stats.append(st)
                 errors.append(image_errors(image, reference))
             still = _still_ssim(still_frames, cameras[-1], scheduler.frame, fulls[-1])
-            times = np.array([st["frame_ms"] for st in stats])
-            over = times > target
+            report = deadline_report(stats, target)
+            step = lambda *names: float(np.median([sum(st["timings_ms"].get(n, 0.0) for n in names) for st in stats]))
             rows.append({"method": mode, "budget": label, "target_ms": target,
-                         "median_ms": float(np.median(times)), "max_ms": float(times.max()),
-                         "over": 100 * float(over.mean()),
-                         "worst_overrun_ms": float(max(0.0, (times - target).max())),
-                         "ray_percent": 100 * float(np.mean([st["ray_fraction"] for st in stats])),
+                         "median_ms": report["median_ms"], "max_ms": report["max_ms"], "over": report["over_percent"],
+                         "over_frames": report["over"], "worst_overrun_ms": report["worst_overrun_ms"],
+                         "ray_percent": report["ray_percent"], "unresolved_frames": report["unresolved_frames"],
+                         "fixed_ms": step("features", "fragments", "priority", "saliency"),
+                         "reconstruct_ms": step("reconstruct"),
                          "aapd": float(np.median([e["aapd"] for e in errors])),
                          "ssim": float(np.median([e["ssim"] for e in errors])), "still_ssim": still})
             rays = float(np.mean([st["rays"] for st in stats]))
-            if mode == "hard" and baseline_rays is None and rays >= 1 and not over.any():
+            if mode == "hard" and baseline_rays is None and rays >= 1 and not report["over"]:
                 baseline_rays, baseline_label = int(round(rays)), label
     if baseline_rays is None:
         return rows
@@ -224,7 +449,7 @@ def frame_time_rows(renderer, sampler, cameras, fulls, budgets, still_frames) ->
 
 def run_frame_time(glctx, quick: bool, full: bool) -> list:
     size = 128 if quick else 512 if full else 256
-    frames = 8 if quick else 200 if full else 40
+    frames = 8 if quick else 200   # the thesis's rotating camera: 200 frames of 1.8 degrees
     still_frames = 2 if quick else 5
     absolute = (50.0, 200.0) if quick else (10.0, 25.0, 50.0, 100.0, 200.0)
     records = []
@@ -246,21 +471,8 @@ def run_frame_time(glctx, quick: bool, full: bool) -> list:
 
 
 def run(quick=False, full=False, backend=None):
-    size = 128 if quick else 512 if full else 256
-    views = 2 if quick else 8 if full else 4
-    repeats = 1 if quick else 3
     glctx = shared_context(backend)
     glctx.make_current()
-    records = []
-    for name, scene, zoom in (("meshes", mesh_scene(), 1.7), ("volume", volume_scene(48 if quick else 96), 1.5)):
-        renderer = FragmentListRenderer(scene, RenderOptions(), glctx)
-        regular_renderer = FragmentListRenderer(scene, RenderOptions(), glctx)
-        sampler = AdaptiveSampler(renderer)
-        cameras = zoomed_orbit(scene, size, views, zoom)
-        for r in compare(renderer, sampler, regular_renderer, cameras, FRACTIONS, repeats):
-            records.append({"section": "quality", "scene": name, "viewport": f"{size}x{size}", "device": glctx.info.get("renderer"), **r})
-        sampler.release()
-        renderer.release()
-        regular_renderer.release()
+    records = run_quality(glctx, quick, full)
     records += run_frame_time(glctx, quick, full)
     return records, {"quality": COLUMNS, "frame time": FRAME_COLUMNS}
