@@ -57,7 +57,7 @@ def test_priority_order_is_the_queue_behind_select_sorted():
 def test_hard_mode_meets_the_budget_refines_a_still_view_and_restarts_on_a_view_change(setup):
     renderer, sampler, cameras, full = setup
     target = 30.0
-    scheduler = FrameScheduler(renderer, target, "hard", sampler=sampler, clock=model_clock())
+    scheduler = FrameScheduler(renderer, target, "hard", sampler=sampler, clock=model_clock(), reserve_margin=1.25)
     fixed = COSTS["features"] + COSTS["fragments"] + COSTS["priority"] + scheduler.calibrate(cameras[0]).reserve_ms
     assert scheduler.calibration.reserve_ms == pytest.approx(1.25 * COSTS["reconstruct"])
     assert scheduler.calibration.ray_ms == pytest.approx(RAY_MS)
@@ -112,7 +112,8 @@ def test_hard_mode_with_a_budget_below_the_coarsest_level(setup):
     renderer, sampler, cameras, full = setup
     coarse = int((pattern_levels(SIZE, SIZE) == 0).sum())
     target = 13.9                      # 13 ms of fixed costs: time for about 40 rays, fewer than the coarsest level
-    scheduler = FrameScheduler(renderer, target, "hard", sampler=sampler, clock=model_clock(), min_batch=8)
+    scheduler = FrameScheduler(renderer, target, "hard", sampler=sampler, clock=model_clock(), min_batch=8,
+                               reserve_margin=1.25)
     image, stats = scheduler.frame(cameras[0])
     assert 0 < stats["rays"] < coarse and stats["frame_ms"] <= target and np.all(np.isfinite(image))
     first = image_errors(image, full[0])["aapd"]
@@ -142,7 +143,7 @@ def test_hard_mode_traces_the_coarsest_level_first_when_that_buys_the_smaller_re
     renderer, sampler, cameras, full = setup
     clock = CoarseAwareClock(sparse_ms=20.0)
     clock.reconstruct_pass = sampler.reconstruct_pass
-    scheduler = FrameScheduler(renderer, 20.0, "hard", sampler=sampler, clock=clock)
+    scheduler = FrameScheduler(renderer, 20.0, "hard", sampler=sampler, clock=clock, reserve_margin=1.25)
     cal = scheduler.calibrate(cameras[0])
     assert cal.reserve_ms == pytest.approx(1.25 * COSTS["reconstruct"]) and cal.sparse_reserve_ms == pytest.approx(25.0)
     # 8 ms of fixed steps + 5 ms reserve leave 7 ms: the coarse level (~40 rays) and more fit; with the
@@ -154,7 +155,7 @@ def test_hard_mode_traces_the_coarsest_level_first_when_that_buys_the_smaller_re
         assert scheduler._coarse_left(scheduler._view) == 0 and stats["reserve_ms"] == pytest.approx(5.0)
         assert stats["rays"] > int((coarse & scheduler._view.eligible).sum())
     # The thesis's order (priority alone) cannot promise the coarse level, so it plans with the larger reserve.
-    plain = FrameScheduler(renderer, 20.0, "hard", sampler=sampler, clock=clock, coarse_first=False)
+    plain = FrameScheduler(renderer, 20.0, "hard", sampler=sampler, clock=clock, coarse_first=False, reserve_margin=1.25)
     assert plain.frame(cameras[0])[1]["rays"] == 0
 
 

@@ -660,7 +660,14 @@ def test_example_loads(path):
             importlib.import_module(module)
         except ImportError:
             pytest.skip(f"{path.name} needs {module}, which is not available")
-    f = load_scene(path)
+    from glvol.datasets import DatasetMissing
+
+    try:
+        f = load_scene(path)
+    except SceneError as exc:
+        if isinstance(exc.__cause__, DatasetMissing):   # a real dataset this machine has not installed
+            pytest.skip(str(exc))
+        raise
     assert f.scene.items and f.scene.leaves()
     cam = f.camera or f.scene.default_camera()
     assert cam.width >= 1

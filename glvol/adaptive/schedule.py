@@ -13,8 +13,9 @@
     buckets, random order inside a bucket; ``alpha_00`` does not matter), the coarsest pattern
     level in front (``coarse_first``). Rays are taken from the front in batches until the time
     left is less than one batch: the deadline is ``start + target_ms - reserve``, the reserve
-    being the reconstruction's time measured when a viewport is first seen (maximum of two runs
-    after a warm-up, then of the last ``RESERVE_WINDOW`` frames, times ``reserve_margin``), with
+    being the slowest reconstruction measured when a viewport is first seen (its slow cases,
+    two runs each after a warm-up) or in the last ``RESERVE_WINDOW`` frames, times
+    ``reserve_margin``, with
     the coarsest level traced or, larger, without it (then pixels without a complete cell take
     the nearest traced pixel, found by jump flooding over the whole image). The rest of the
     coarsest level goes as one batch when it fits with the smaller reserve (its per-ray cost is
@@ -54,6 +55,10 @@ from .sampler import AdaptiveSampler
 MODES = ("reactive", "hard")
 #: Frames whose slowest reconstruction (times ``reserve_margin``) is the hard mode's reserve.
 RESERVE_WINDOW = 10
+#: Calibration: share of the pixels traced at random (all levels) over the coarsest level, the
+#: reconstruction's slow case (its cost grows with the lattices the traced set leaves open:
+#: 256 x 256 here, ~6 ms with the coarsest level alone, 10-20 ms with 2-40 % scattered rays).
+SCATTERED_SHARE = 0.05
 #: Steps a clock is charged for (the passes of one frame).
 STEPS = ("features", "fragments", "priority", "saliency", "raycast", "reconstruct")
 
@@ -188,7 +193,8 @@ class FrameScheduler:
         Saliency priorities lie in [0, saliency_weight].
     coarse_first : bool
         Hard mode: the coarsest pattern level (every ``coarse_spacing``-th pixel) leads the
-        queue, each level in priority order (default True). The thesis orders by priority alone;
+        queue, each level in priority order; reactive mode: it is always traced (default True).
+        The thesis orders by priority alone;
         with the coarse lattice traced, every pixel is reconstructed from pattern cells, while a
         frame without it falls back on the nearest traced pixel, a jump flood over the whole
         image (256 x 256 here: ~25 ms against ~2 ms for the coarse rays of a CT).
@@ -202,7 +208,7 @@ class FrameScheduler:
 
     def __init__(self, renderer, target_ms: float, mode: str = "hard", sampler: AdaptiveSampler = None,
                  clock=None, threshold: float = 1.0, alpha_step: float = 0.05, dead_band: float = 0.1,
-                 reserve_margin: float = 1.25, batch_share: float = 0.5, min_batch: int = 64,
+                 reserve_margin: float = 1.5, batch_share: float = 0.5, min_batch: int = 64,
                  saliency_spacing: int = None, saliency_weight: float = SALIENCY_WEIGHT, coarse_first: bool = True,
                  **sampler_options):
         if mode not in MODES:
@@ -256,8 +262,10 @@ class FrameScheduler:
         t0 = self.clock.now()
         h, w = camera.height, camera.width
         # A first feature buffer: curvature of the feature meshes, shaders and buffers are set up
-        # once, here, not in the first frame (a 20k-face iso-surface: ~0.3 s).
-        self._timed("features", lambda: self.sampler.feature_buffer.render(camera))
+        # once, here, not in the first frame (a 20k-face iso-surface: ~0.3 s); its background
+        # is that of the reconstructions timed below.
+        features, _ = self._timed("features", lambda: self.sampler.feature_buffer.render(camera))
+        eligible = np.ones((h, w), bool) if self.sampler.sample_background else features.p_feat >= 0
         lists, _ = self._timed("fragments", lambda: self.renderer.build_fragments(camera))
         empty = np.zeros(0, np.int64)
         batch_ms = max(self._trace(lists, camera, empty, empty)[1] for _ in range(2))
@@ -267,18 +275,22 @@ class FrameScheduler:
         colors = np.zeros((h, w, 4), np.float32)
 
         def reconstruct(traced):
-            state = np.where(traced, STATE_TRACED, STATE_UNTRACED).astype(np.float32)
-            run = lambda: self._timed("reconstruct", lambda: self.sampler.reconstruct_pass.run(colors, state))[1]
+            state = np.where(traced, STATE_TRACED, np.where(eligible, STATE_UNTRACED, STATE_BACKGROUND))
+            run = lambda: self._timed("reconstruct",
+                                      lambda: self.sampler.reconstruct_pass.run(colors, state.astype(np.float32)))[1]
             run()   # first run: shader compilation and texture allocation are not a frame's cost
-            return [run() for _ in range(2)]
-        # The slowest cases: only the coarsest level traced (every pixel searches the most levels),
-        # and, without it, a single traced pixel (the nearest-traced fallback everywhere).
+            return max(run() for _ in range(2))
+        # The slow cases with the coarsest level traced: rays of every level scattered over the
+        # image (no tile can skip a lattice), and without it: a single traced pixel (the
+        # nearest-traced fallback everywhere). They are the reserves' floors.
+        coarse = levels == 0
+        scattered = coarse | (np.random.default_rng(self.sampler.seed).random((h, w)) < SCATTERED_SHARE)
         single = np.zeros((h, w), bool)
         single[h // 2, w // 2] = True
-        self._reconstruct_ms = {True: deque(reconstruct(levels == 0), RESERVE_WINDOW),
-                                False: deque(reconstruct(single), RESERVE_WINDOW)}
-        reserve = self.reserve_margin * max(self._reconstruct_ms[True])
-        sparse = max(reserve, self.reserve_margin * max(self._reconstruct_ms[False]))
+        self._reserve_floor_ms = {True: max(reconstruct(coarse), reconstruct(scattered)), False: reconstruct(single)}
+        self._reconstruct_ms = {True: deque(maxlen=RESERVE_WINDOW), False: deque(maxlen=RESERVE_WINDOW)}
+        reserve = self.reserve_margin * self._reserve_floor_ms[True]
+        sparse = max(reserve, self.reserve_margin * self._reserve_floor_ms[False])
         self.calibration = Calibration(batch_ms, ray_ms, reserve, self.clock.now() - t0, sparse, ray_ms)
         self._calibrated_for = (w, h)
         return self.calibration
@@ -409,12 +421,13 @@ class FrameScheduler:
         return rays, batches
 
     def _note_reconstruction(self, coarse_complete: bool, ms: float) -> None:
-        """The reserves: ``reserve_margin`` times the slowest of the last ``RESERVE_WINDOW`` reconstructions."""
-        window, cal = self._reconstruct_ms[coarse_complete], self.calibration
-        window.append(ms)
-        if coarse_complete:
-            cal.reserve_ms = self.reserve_margin * max(window)
-        cal.sparse_reserve_ms = max(cal.reserve_ms, self.reserve_margin * max(self._reconstruct_ms[False]))
+        """The reserves: ``reserve_margin`` times the slowest of the last ``RESERVE_WINDOW``
+        reconstructions or of the calibration's slow cases, whichever is slower."""
+        self._reconstruct_ms[coarse_complete].append(ms)
+        slowest = {k: max([self._reserve_floor_ms[k], *self._reconstruct_ms[k]]) for k in (True, False)}
+        cal = self.calibration
+        cal.reserve_ms = self.reserve_margin * slowest[True]
+        cal.sparse_reserve_ms = max(cal.reserve_ms, self.reserve_margin * slowest[False])
 
     def _coarse_left(self, view) -> int:
         """Object pixels of the coarsest pattern level not traced yet."""
@@ -430,7 +443,11 @@ class FrameScheduler:
             _, p_patt = sampler.pattern(camera.height, camera.width)
             feature = np.clip(view.p_feat, 0.0, 1.0)
             p_ray = sampler.ray_priority.with_threshold(view.threshold)(feature, p_patt)
-            return select_threshold(p_ray, feature, view.eligible) & ~view.traced
+            chosen = select_threshold(p_ray, feature, view.eligible)
+            if self.coarse_first:
+                levels, _ = sampler.pattern(camera.height, camera.width)
+                chosen |= (levels == 0) & view.eligible
+            return chosen & ~view.traced
         new, timings["priority"] = self._timed("priority", select)
         rows, cols = np.nonzero(new)
         t0 = self.clock.now()
