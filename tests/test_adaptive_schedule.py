@@ -108,6 +108,27 @@ def test_hard_mode_absorbs_a_sudden_slowdown_inside_a_frame(setup):
     assert frames[-1]["rays"] < frames[0]["rays"] * 0.8             # the later frames plan with the new cost
 
 
+def test_hard_mode_recovers_from_a_pessimistic_calibration(setup):
+    # The calibration's ray batch runs 40x slower (a busy machine, or rays much costlier than
+    # the frames' rays): frames first trace nothing, then lower the estimate, probe, and trace.
+    renderer, sampler, cameras, _ = setup
+
+    class BusyCalibration(ModelClock):
+        def __init__(self):
+            super().__init__(COSTS, RAY_MS, BATCH_MS)
+            self.batches = 0
+
+        def charge(self, step, rays=0):
+            self.batches += step == "raycast"
+            self.load = 40.0 if step == "raycast" and self.batches == 3 else 1.0   # 1, 2: empty batches
+            super().charge(step, rays)
+
+    scheduler = FrameScheduler(renderer, 30.0, "hard", sampler=sampler, clock=BusyCalibration())
+    rays = [scheduler.frame(cameras[i % 2])[1]["rays"] for i in range(30)]
+    assert rays[0] == 0 and rays[-1] > 1000, rays
+    assert scheduler.calibration.ray_ms < 2 * RAY_MS
+
+
 def test_hard_mode_with_a_budget_below_the_coarsest_level(setup):
     renderer, sampler, cameras, full = setup
     coarse = int((pattern_levels(SIZE, SIZE) == 0).sum())

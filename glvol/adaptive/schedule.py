@@ -55,6 +55,8 @@ from .sampler import AdaptiveSampler
 MODES = ("reactive", "hard")
 #: Frames whose slowest reconstruction (times ``reserve_margin``) is the hard mode's reserve.
 RESERVE_WINDOW = 10
+#: Hard mode: a frame that could start no batch lowers the per-ray cost estimate that kept it from one by this factor.
+STARVED_DECAY = 0.8
 #: Calibration: share of the pixels traced at random (all levels) over the coarsest level, the
 #: reconstruction's slow case (its cost grows with the lattices the traced set leaves open:
 #: 256 x 256 here, ~6 ms with the coarsest level alone, 10-20 ms with 2-40 % scattered rays).
@@ -292,6 +294,7 @@ class FrameScheduler:
         reserve = self.reserve_margin * self._reserve_floor_ms[True]
         sparse = max(reserve, self.reserve_margin * self._reserve_floor_ms[False])
         self.calibration = Calibration(batch_ms, ray_ms, reserve, self.clock.now() - t0, sparse, ray_ms)
+        self._cheapest = {"coarse": np.inf, "rest": np.inf}   # per-ray costs measured in frames (none yet)
         self._calibrated_for = (w, h)
         return self.calibration
 
@@ -382,6 +385,7 @@ class FrameScheduler:
             view.order, timings["priority"] = self._timed("priority", order)
         end = start + self.target_ms
         rays = batches = 0
+        traced_coarse = traced_rest = False
         t_rays = self.clock.now()
         width = camera.width
         while view.cursor < len(view.order):
@@ -413,10 +417,27 @@ class FrameScheduler:
             batches += 1
             # The whole batch, its bookkeeping on the host included (~0.7 ms at 256 x 256 here).
             measured = max(1e-6, (self.clock.now() - t_batch - cal.batch_ms) / n)
-            if self.coarse_first and n == coarse_left:
+            kind = "coarse" if self.coarse_first and n == coarse_left else "rest"
+            self._cheapest[kind] = min(self._cheapest[kind], measured)
+            if kind == "coarse":
                 cal.coarse_ray_ms = _follow(cal.coarse_ray_ms, measured)
+                traced_coarse = True
             else:
                 cal.ray_ms = _follow(cal.ray_ms, measured)
+                traced_rest = True
+        # No batch, no measurement: an estimate that is too high (a slow calibration) would starve
+        # every later frame. The one that kept this frame from a batch is lowered, so that a later
+        # frame tries a batch and measures (lowered by STARVED_DECAY, a batch of half the
+        # predicted capacity still ends in time).
+        if view.cursor < len(view.order):
+            coarse_left = self._coarse_left(view) if self.coarse_first else 0
+            # Never below the cheapest rays measured so far (a frame that is late for another reason,
+            # a large reserve, must not talk the estimate down to nothing).
+            floor = {k: v if np.isfinite(v) else 0.0 for k, v in self._cheapest.items()}
+            if coarse_left and not traced_coarse:
+                cal.coarse_ray_ms = max(cal.coarse_ray_ms * STARVED_DECAY, floor["coarse"])
+            if not coarse_left and not traced_rest:
+                cal.ray_ms = max(cal.ray_ms * STARVED_DECAY, floor["rest"])
         timings["raycast"] = self.clock.now() - t_rays
         return rays, batches
 
