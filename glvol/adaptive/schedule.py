@@ -12,20 +12,21 @@
     Every eligible ray goes into one priority queue (:func:`.pattern.priority_order`:
     buckets, random order inside a bucket; ``alpha_00`` does not matter), the coarsest pattern
     level in front (``coarse_first``). Rays are taken from the front in batches until the time
-    left is less than one batch: the deadline is ``start + target_ms - reserve``, the reserve
-    being the slowest reconstruction measured when a viewport is first seen (its slow cases,
-    two runs each after a warm-up) or in the last ``RESERVE_WINDOW`` frames, times
-    ``reserve_margin``, with
-    the coarsest level traced or, larger, without it (then pixels without a complete cell take
-    the nearest traced pixel, found by jump flooding over the whole image). The rest of the
-    coarsest level goes as one batch when it fits with the smaller reserve (its per-ray cost is
-    kept apart: sparse rays cost more). Each batch is
+    left is less than one batch: the deadline is ``start + target_ms - reserve``. The reserve is
+    the slowest reconstruction measured when a viewport is first seen (its slow cases, two
+    runs each after a warm-up) or in the last ``RESERVE_WINDOW`` frames, times
+    ``reserve_margin``; there is one with the coarsest level traced and a larger one without it
+    (then pixels without a complete cell take the nearest traced pixel, found by jump flooding
+    over the whole image). The rest of the coarsest level goes as one batch when it fits with
+    the smaller reserve (its per-ray cost is kept apart: sparse rays cost more). Each batch is
     ``batch_share`` of the rays predicted to fit the time left (per-ray cost and per-batch
     overhead measured on the device, the per-ray cost updated after every batch, raised at
     once and lowered slowly), so a batch that is ``1 / batch_share`` times slower than
-    predicted still ends by the deadline. While the view is still, the next frames go on down
-    the same queue, keeping the rays already traced (progressive refinement); a view change
-    restarts the queue.
+    predicted still ends by the deadline. A frame that a per-ray estimate keeps from every
+    batch lowers that estimate (``STARVED_DECAY``, never below the cheapest rays measured), so
+    a pessimistic calibration cannot starve the frames after it. While the view is still, the
+    next frames go on down the same queue, keeping the rays already traced (progressive
+    refinement); a view change restarts the queue.
 
 Time comes from a clock: :class:`WallClock` (``time.perf_counter``; GPU work is finished
 before it is read, since every pass reads its result back) or :class:`ModelClock`, whose time
