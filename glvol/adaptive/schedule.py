@@ -392,13 +392,13 @@ class FrameScheduler:
         while view.cursor < len(view.order):
             t_batch = self.clock.now()
             coarse_left = self._coarse_left(view)
-            n = 0
+            n, kind = 0, "rest"
             if self.coarse_first and coarse_left:
                 # The rest of the coarsest level (the queue's front) in one batch, if it fits with the
                 # smaller reserve that its completion buys; it may take all of that time, since a
                 # frame without it pays the larger reserve.
                 if cal.batch_ms + cal.coarse_ray_ms * coarse_left <= end - cal.reserve_ms - t_batch:
-                    n = coarse_left
+                    n, kind = coarse_left, "coarse"
             if not n:
                 left = end - cal.reserve_for(coarse_left == 0) - t_batch
                 capacity = (left - cal.batch_ms) / cal.ray_ms
@@ -418,7 +418,6 @@ class FrameScheduler:
             batches += 1
             # The whole batch, its bookkeeping on the host included (~0.7 ms at 256 x 256 here).
             measured = max(1e-6, (self.clock.now() - t_batch - cal.batch_ms) / n)
-            kind = "coarse" if self.coarse_first and n == coarse_left else "rest"
             self._cheapest[kind] = min(self._cheapest[kind], measured)
             if kind == "coarse":
                 cal.coarse_ray_ms = _follow(cal.coarse_ray_ms, measured)
