@@ -64,6 +64,24 @@ def test_ray_priority_is_eq_4_2_and_modes_select_as_documented():
         check_priorities({"creases": 0.5})
 
 
+def test_sorted_mode_completes_the_coarsest_level_before_features_outrank_it():
+    # Features (p_feat 0.5) everywhere but on the 8 x 8 lattice put the 48 rays of levels 1-2
+    # per 32 x 32 above it (p_ray 1.375 and 1.25 against 1.0): a budget of one lattice's worth
+    # goes to them in plain priority order, and to the lattice with the coarsest level first.
+    levels = pattern_levels(32, 32)
+    p_feat = np.full((32, 32), 0.5, np.float32)
+    p_feat[levels == 0] = 0.0
+    p_ray = RayPriority()(p_feat, pattern_priority(levels))
+    eligible = np.ones_like(levels, bool)
+    budget = int((levels == 0).sum())
+    plain = select_sorted(p_ray, eligible, budget)
+    first = select_sorted(p_ray, eligible, budget, levels=levels)
+    assert not plain[levels == 0].any()
+    assert first.sum() == budget and first[levels == 0].all()
+    more = select_sorted(p_ray, eligible, budget + 10, levels=levels)      # the rest in priority order
+    assert more[levels == 0].all() and more.sum() == budget + 10
+
+
 # ---- GPU passes ------------------------------------------------------------------------------
 
 
@@ -449,3 +467,41 @@ def test_exterior_silhouette_under_stronger_contours_is_skipped_without_changing
     np.testing.assert_array_equal(skipped.color, drawn.color)
     np.testing.assert_array_equal(skipped.p_feat, drawn.p_feat)
     buffer.release()
+
+
+def test_surface_opacity_weights_the_lines_of_translucent_iso_surfaces(glctx):
+    from glvol.adaptive.features import EDGE_DEPTH_VOXELS, surface_opacity
+    from glvol.scene import TransferFunction, Volume
+
+    data = np.zeros((16, 16, 16), np.float32)
+    data[4:12, 4:12, 4:12] = 100.0                       # a cube of value 100 in air
+    volume = Volume(data, spacing=(2.0, 2.0, 2.0))
+    tf = lambda alpha, unit=None: TransferFunction([[0, 1, 1, 1, 0.0], [50, 1, 1, 1, alpha]], unit_distance=unit)
+    # 1 - (1 - a)^(depth voxels x voxel / unit): the opacity of 4 voxels of the enclosed material.
+    assert np.isclose(surface_opacity(volume, tf(0.01), 50.0), 1 - 0.99 ** EDGE_DEPTH_VOXELS)
+    assert np.isclose(surface_opacity(volume, tf(0.01, unit=1.0), 50.0), 1 - 0.99 ** (2 * EDGE_DEPTH_VOXELS))
+    assert surface_opacity(volume, tf(1.0), 50.0) == 1.0
+    assert surface_opacity(volume, tf(0.5), 200.0) == 0.0        # nothing above the level
+    with pytest.raises(GlvolError, match="depth_voxels"):
+        surface_opacity(volume, tf(0.5), 50.0, depth_voxels=0)
+    with pytest.raises(GlvolError, match="weight must lie in"):
+        FeatureMesh(np.zeros((3, 3)), np.array([[0, 1, 2]]), weight=1.5)
+
+
+def test_a_feature_mesh_weight_scales_its_line_priorities(glctx):
+    # The sphere's contour, drawn at priority 1 x weight: grey 1 - 0.4 at weight 0.4, none at 0.
+    sphere = Mesh.sphere(5.0, subdivisions=4)
+    camera = Camera(eye=(0, -30, 0), target=(0, 0, 0), up=(0, 0, 1), fov_y=30.0, width=64, height=64)
+    only_contours = {k: 0.0 for k in ("exterior_silhouette", "ridges", "valleys", "suggestive_contours",
+                                       "suggestive_highlights")}
+    p_line = {}
+    for weight in (1.0, 0.4, 0.0):
+        mesh = FeatureMesh(sphere.vertices, sphere.faces.astype(np.int64), weight=weight)
+        buffer = FeatureBuffer(glctx, [mesh], priorities=only_contours)
+        p_line[weight] = buffer.render(camera).p_line
+        buffer.release()
+    line = p_line[1.0] == 1.0
+    assert line.sum() > 50
+    np.testing.assert_allclose(p_line[0.4][line], 0.4, atol=1 / 255)
+    np.testing.assert_array_equal(p_line[0.4] > 0, line)
+    assert p_line[0.0].max() == 0.0 and (p_line[0.0] == 0.0).sum() > 0.5 * (p_line[1.0] >= 0).sum()

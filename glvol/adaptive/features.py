@@ -10,8 +10,9 @@ of the camera's viewport:
 3. Base meshes (the feature meshes) opaque white with depth test and a small polygon offset
    (``DEPTH_OFFSET``) that pushes them behind the lines lying on them: hidden lines are removed.
 4. Feature lines as GL lines (and their endpoints as one-pixel points, since the line rule
-   leaves out pixels that short segments only touch), lowest priority first, in grey ``1 - priority`` (black for a
-   primary feature of priority 1), depth-tested against the base meshes, no depth writes.
+   leaves out pixels that short segments only touch), lowest priority first, in grey ``1 - priority``
+   (the kind's priority times the mesh's ``weight``; black for a primary feature of priority 1),
+   depth-tested against the base meshes, no depth writes.
 5. Compute passes (:class:`.passes.FeatureFalloffPass`): decode the colours to a line priority
    (-1 background, 0 featureless, else ``1 - luminance``) and spread the nearest feature's
    priority with a linear falloff ``p * max(0, 1 - d / falloff_radius)`` around it: ``p_feat``.
@@ -19,7 +20,8 @@ of the camera's viewport:
 Feature meshes: the boundary of every material leaf whose surface or interior is visible
 (mesh scenes), and for volume leaves an iso-surface (marching cubes from scikit-image) at a
 given level or at :func:`default_iso_level`, optionally Taubin-smoothed and simplified with
-pymeshlab (thesis 4.6.2). Curvature, ridges and valleys are computed once per feature mesh.
+pymeshlab (thesis 4.6.2), its lines weighted by the opacity of the material it encloses
+(:func:`surface_opacity`). Curvature, ridges and valleys are computed once per feature mesh.
 """
 from __future__ import annotations
 
@@ -53,6 +55,9 @@ FEATURE_KINDS = tuple(DEFAULT_PRIORITIES)
 DEFAULT_FALLOFF_RADIUS = 6.0
 #: Marching cubes of a surface that is simplified anyway visits about this many voxels at most.
 MARCHING_VOXELS = 2_000_000
+#: Depth (voxels of the volume's smallest spacing) over which the material an iso-surface encloses
+#: must turn opaque for the surface to read as an edge in the image (:func:`surface_opacity`).
+EDGE_DEPTH_VOXELS = 4.0
 #: glPolygonOffset(factor, units) of the base mesh: behind its own lines, in front of what it hides.
 DEPTH_OFFSET = (1.0, 1.0)
 
@@ -87,6 +92,9 @@ class FeatureMesh:
     name : str
     build_ms : float
         Time to extract it (iso-surfaces), ms.
+    weight : float in [0, 1]
+        Scales the priorities of its lines: 1 for mesh boundaries, the :func:`surface_opacity`
+        for the iso-surface of a translucent volume.
     """
 
     vertices: np.ndarray
@@ -94,7 +102,13 @@ class FeatureMesh:
     world_from_object: np.ndarray = field(default_factory=lambda: np.eye(4))
     name: str = "feature mesh"
     build_ms: float = 0.0
+    weight: float = 1.0
     _lines: FeatureLines = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if not 0.0 <= float(self.weight) <= 1.0:
+            raise GlvolError(f"feature mesh {self.name!r}: weight must lie in [0, 1], got {self.weight!r}")
+        self.weight = float(self.weight)
 
     @property
     def lines(self) -> FeatureLines:
@@ -168,6 +182,30 @@ def default_iso_level(volume, transfer_function, bins: int = 128) -> float:
     return float(0.5 * (edges[first] + centres[peak]))
 
 
+def surface_opacity(volume, transfer_function, level: float, depth_voxels: float = EDGE_DEPTH_VOXELS) -> float:
+    """Opacity of ``depth_voxels`` of the material an iso-surface at ``level`` encloses, in [0, 1].
+
+    Lines of an iso-surface predict image edges only as far as the surface is opaque: behind
+    the skin of a translucent soft-tissue TF the image is a soft haze that regular samples
+    interpolate well, and feature rays spent on it are missing elsewhere (at 10 % of the
+    rays a chest CT lost 0.027 SSIM against regular subsampling with full-weight lines, and
+    won with lines at a tenth of their priority). The weight is the opacity of a slab of
+    ``depth_voxels`` smallest voxel edges of the typical enclosed voxel: with ``a`` the mean TF
+    alpha of the voxels above ``level`` (per ``unit_distance``, :mod:`glvol.scene.transfer`),
+    ``1 - (1 - a)^(depth / unit_distance)``.
+    """
+    if not depth_voxels > 0:
+        raise GlvolError(f"depth_voxels must be > 0, got {depth_voxels!r}")
+    values = volume.data.ravel()[:: max(1, volume.data.size // 2_000_000)].astype(np.float64)
+    inside = values[values > level]
+    if not len(inside):
+        return 0.0
+    alpha = float(transfer_function.rgba(_relative_to_data(transfer_function, volume, inside))[:, 3].mean())
+    voxel = float(min(volume.spacing))
+    unit = transfer_function.unit_distance or voxel
+    return float(1.0 - (1.0 - min(alpha, 1.0)) ** (depth_voxels * voxel / unit))
+
+
 def marching_step(shape, simplify_faces) -> int:
     """Voxel step of marching cubes: 1, or, for a surface simplified anyway, the step that
     visits at most :data:`MARCHING_VOXELS` voxels (a 512 x 512 x 133 CT: step 3, 58 -> ~4 s)."""
@@ -177,13 +215,14 @@ def marching_step(shape, simplify_faces) -> int:
 
 
 def iso_surface(volume, level: float, world_from_voxel=None, simplify_faces: int = None, taubin_steps: int = 10,
-                name: str = "iso-surface", step: int = None) -> FeatureMesh:
+                name: str = "iso-surface", step: int = None, weight: float = 1.0) -> FeatureMesh:
     """Closed iso-surface of ``volume`` at ``level`` in world mm (thesis 4.6.2).
 
     Marching cubes (scikit-image) on the volume padded by one voxel of its minimum, so the
     surface closes at the volume's faces, on every ``step``-th voxel (default
     :func:`marching_step`); then, when ``simplify_faces`` is given, Taubin smoothing, quadric
-    simplification to about that many faces and Taubin smoothing again (pymeshlab).
+    simplification to about that many faces and Taubin smoothing again (pymeshlab). ``weight``
+    becomes :attr:`FeatureMesh.weight`.
     """
     from skimage.measure import marching_cubes
 
@@ -210,14 +249,16 @@ def iso_surface(volume, level: float, world_from_voxel=None, simplify_faces: int
         verts, faces = m.vertex_matrix(), m.face_matrix()
     matrix = volume.world_from_voxel if world_from_voxel is None else np.asarray(world_from_voxel, float)
     world = verts @ matrix[:3, :3].T + matrix[:3, 3]
-    return FeatureMesh(world, np.asarray(faces, np.int64), np.eye(4), name, (time.perf_counter() - start) * 1e3)
+    return FeatureMesh(world, np.asarray(faces, np.int64), np.eye(4), name, (time.perf_counter() - start) * 1e3,
+                       float(weight))
 
 
 def scene_feature_meshes(scene, iso_levels=None, simplify_faces: int = 20000) -> list:
     """Feature meshes of a scene: visible material leaves' boundaries and volume iso-surfaces.
 
     ``iso_levels``: one level (all volume leaves), a dict leaf name -> level, or None
-    (:func:`default_iso_level` per leaf).
+    (:func:`default_iso_level` per leaf). An iso-surface's lines are weighted by its
+    :func:`surface_opacity` under the leaf's TF.
     """
     meshes = []
     for leaf in scene.leaves():
@@ -226,7 +267,8 @@ def scene_feature_meshes(scene, iso_levels=None, simplify_faces: int = 20000) ->
             if level is None:
                 level = default_iso_level(leaf.volume, leaf.transfer_function)
             meshes.append(iso_surface(leaf.volume, level, leaf.world_from_voxel, simplify_faces,
-                                      name=f"{leaf.name} iso {level:g}"))
+                                      name=f"{leaf.name} iso {level:g}",
+                                      weight=surface_opacity(leaf.volume, leaf.transfer_function, level)))
         elif leaf.material.surface.visible or leaf.material.extinction > 0:
             meshes.append(FeatureMesh(leaf.boundary.vertices, leaf.boundary.faces.astype(np.int64),
                                       leaf.world_from_object, leaf.name))
@@ -331,7 +373,11 @@ class FeatureBuffer:
         self._ensure(size)
         t0 = time.perf_counter()
         active = sorted((p, kind) for kind, p in self.priorities.items() if p > 0 and not self._hidden(kind))
-        lines = {kind: [m.segments(kind, camera) for m in self.feature_meshes] for _, kind in active}
+        # A line below half a grey level would draw white (featureless): not extracted at all.
+        drawn = lambda p, mesh: p * mesh.weight >= 0.5 / 255.0
+        none = np.zeros((0, 2, 3))
+        lines = {kind: [m.segments(kind, camera) if drawn(p, m) else none for m in self.feature_meshes]
+                 for p, kind in active}
         t1 = time.perf_counter()
 
         program, _ = glctx.programs.graphics(self.VERTEX, self.FRAGMENT)
@@ -369,24 +415,24 @@ class FeatureBuffer:
         for mesh, (vbo, ibo) in zip(self.feature_meshes, self._mesh_buffers):
             draw(vbo, ibo, "3f", mesh.world_from_object)
         ctx.polygon_offset = (0.0, 0.0)
-        # Lines, lowest priority first, so the higher priority wins where they overlap.
+        # Lines, lowest priority (kind's priority x mesh weight) first, so the higher priority
+        # wins where they overlap.
         fbo.depth_mask = False
         ctx.depth_func = "<="
-        counts = {}
-        for p, kind in active:
-            set_uniforms(program, {"fillColor": (1.0 - p, 1.0 - p, 1.0 - p, 1.0)})
-            counts[kind] = 0
-            for mesh, segments in zip(self.feature_meshes, lines[kind]):
-                if not len(segments):
-                    continue
-                counts[kind] += len(segments)
-                vbo = ctx.buffer(np.ascontiguousarray(segments, np.float32).tobytes())
-                set_uniforms(program, {"worldFromObject": mat4_uniform(mesh.world_from_object)})
-                vao = ctx.vertex_array(program, [(vbo, "3f", "inPosition")])
-                vao.render(moderngl.LINES)
-                vao.render(moderngl.POINTS)  # endpoints too: a rasterized line skips sub-pixel segments
-                vao.release()
-                vbo.release()
+        counts = {kind: 0 for _, kind in active}
+        draws = sorted((p * mesh.weight, k, i) for k, (p, kind) in enumerate(active)
+                       for i, mesh in enumerate(self.feature_meshes) if len(lines[kind][i]))
+        for p, k, i in draws:
+            kind, mesh, segments = active[k][1], self.feature_meshes[i], lines[active[k][1]][i]
+            counts[kind] += len(segments)
+            set_uniforms(program, {"fillColor": (1.0 - p, 1.0 - p, 1.0 - p, 1.0),
+                                   "worldFromObject": mat4_uniform(mesh.world_from_object)})
+            vbo = ctx.buffer(np.ascontiguousarray(segments, np.float32).tobytes())
+            vao = ctx.vertex_array(program, [(vbo, "3f", "inPosition")])
+            vao.render(moderngl.LINES)
+            vao.render(moderngl.POINTS)  # endpoints too: a rasterized line skips sub-pixel segments
+            vao.release()
+            vbo.release()
         fbo.depth_mask = True
         ctx.disable_direct(GL_DEPTH_TEST)
         ctx.finish()

@@ -153,11 +153,26 @@ def priority_order(p_ray: np.ndarray, eligible: np.ndarray, buckets: int = PRIOR
     return index[shuffled[np.argsort(key, kind="stable")]]
 
 
+def coarse_first(order: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    """``order`` (flat pixel indices) with the coarsest pattern level moved to the front, each
+    part in its own order.
+
+    The reconstruction (4.3.4) interpolates every cell from its corners on the coarsest lattice;
+    where feature rays crowd out some of them, whole cells fall back to the nearest traced
+    pixel (blocks of 8 x 8). With the coarsest level first, feature rays refine a complete
+    lattice instead (its rays are ~1.6 % of the pixels at 8 x 8).
+    """
+    coarse = np.asarray(levels).ravel()[order] == 0
+    return np.concatenate([order[coarse], order[~coarse]])
+
+
 def select_sorted(p_ray: np.ndarray, eligible: np.ndarray, budget: int, buckets: int = PRIORITY_BUCKETS,
-                  seed: int = 0) -> np.ndarray:
+                  seed: int = 0, levels: np.ndarray = None) -> np.ndarray:
     """(H, W) bool: the ``budget`` eligible pixels of highest priority (thesis 4.4).
 
-    The first ``budget`` entries of :func:`priority_order` (buckets, random order inside each).
+    The first ``budget`` entries of :func:`priority_order` (buckets, random order inside each),
+    after the coarsest pattern level when ``levels`` (:func:`pattern_levels`) is given
+    (:func:`coarse_first`).
     """
     budget = int(budget)
     if budget < 0:
@@ -168,5 +183,8 @@ def select_sorted(p_ray: np.ndarray, eligible: np.ndarray, budget: int, buckets:
     if budget >= int(np.count_nonzero(eligible)):
         mask[np.flatnonzero(eligible.ravel())] = True
         return mask.reshape(p_ray.shape)
-    mask[priority_order(p_ray, eligible, buckets, seed)[:budget]] = True
+    order = priority_order(p_ray, eligible, buckets, seed)
+    if levels is not None:
+        order = coarse_first(order, levels)
+    mask[order[:budget]] = True
     return mask.reshape(p_ray.shape)

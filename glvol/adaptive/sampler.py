@@ -71,6 +71,9 @@ class AdaptiveSampler:
         meet nothing, so they are 0 without tracing).
     buckets : int
         Priority buckets of the sorted mode.
+    coarse_first : bool
+        Sorted mode: trace the coarsest pattern level before the priority order (default True,
+        :func:`.pattern.coarse_first`).
     feature_meshes : list of FeatureMesh, optional
         Replace the meshes taken from the scene.
     """
@@ -78,7 +81,7 @@ class AdaptiveSampler:
     def __init__(self, renderer: FragmentListRenderer, priorities=None, ray_priority: RayPriority = None,
                  falloff_radius: float = DEFAULT_FALLOFF_RADIUS, coarse_spacing: int = COARSE_SPACING,
                  iso_levels=None, simplify_faces: int = 20000, sample_background: bool = False,
-                 buckets: int = PRIORITY_BUCKETS, feature_meshes=None, seed: int = 0):
+                 buckets: int = PRIORITY_BUCKETS, coarse_first: bool = True, feature_meshes=None, seed: int = 0):
         self.renderer = renderer
         self.glctx = renderer.glctx
         self.ray_priority = ray_priority or RayPriority()
@@ -90,6 +93,7 @@ class AdaptiveSampler:
         self.reconstruct_pass = ReconstructPass(self.glctx, coarse_spacing)
         self.sample_background = bool(sample_background)
         self.buckets = int(buckets)
+        self.coarse_first = bool(coarse_first)
         self.seed = int(seed)
         self._pattern = {}
 
@@ -120,7 +124,8 @@ class AdaptiveSampler:
             mode = f"threshold {threshold:g}"
         else:
             p_ray = self.ray_priority(feature, p_patt)
-            mask = select_sorted(p_ray, eligible, budget_rays, self.buckets, self.seed)
+            mask = select_sorted(p_ray, eligible, budget_rays, self.buckets, self.seed,
+                                 levels if self.coarse_first else None)
             mode = f"sorted {int(budget_rays)}"
         rows, cols = np.nonzero(mask)
         t2 = time.perf_counter()

@@ -49,7 +49,7 @@ from ..errors import GlvolError
 from ..render.fraglist import pixels_from_image_coordinates
 from ..scene.camera import Camera
 from .passes import STATE_BACKGROUND, STATE_TRACED, STATE_UNTRACED
-from .pattern import priority_order, select_threshold
+from .pattern import coarse_first, priority_order, select_threshold
 from .saliency import SALIENCY_WEIGHT, add_saliency, check_spacing, lattice_mask, saliency_priority
 from .sampler import AdaptiveSampler
 
@@ -380,9 +380,7 @@ class FrameScheduler:
                 queue = priority_order(p_ray, view.eligible & ~view.traced, sampler.buckets, sampler.seed)
                 if not self.coarse_first:
                     return queue
-                levels, _ = sampler.pattern(camera.height, camera.width)
-                coarse = levels.ravel()[queue] == 0
-                return np.concatenate([queue[coarse], queue[~coarse]])   # each part in queue order
+                return coarse_first(queue, sampler.pattern(camera.height, camera.width)[0])
             view.order, timings["priority"] = self._timed("priority", order)
         end = start + self.target_ms
         rays = batches = 0

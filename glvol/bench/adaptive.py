@@ -375,7 +375,8 @@ def run_quality(glctx, quick: bool, full: bool, scenes=None, size: int = None, v
         renderer = FragmentListRenderer(scene, RenderOptions(), glctx)
         regular_renderer = FragmentListRenderer(scene, RenderOptions(), glctx)
         samplers = quality_samplers(renderer, kinds, **options)
-        feature_meshes = [f"{m.name}: {len(m.faces)} faces" for m in samplers["guided"].feature_buffer.feature_meshes]
+        feature_meshes = [f"{m.name}: {len(m.faces)} faces, weight {m.weight:.2f}"
+                          for m in samplers["guided"].feature_buffer.feature_meshes]
         cameras = zoomed_orbit(scene, size, views, zoom)
         for r in compare(renderer, samplers, regular_renderer, cameras, fractions, repeats, warmup=repeats > 1):
             records.append({"section": "quality", "scene": name, "viewport": f"{size}x{size}", "source": source,
