@@ -141,9 +141,16 @@ def test_hard_mode_with_a_budget_below_the_coarsest_level(setup):
     for _ in range(3):
         image, stats = scheduler.frame(cameras[0])
     assert image_errors(image, full[0])["aapd"] < first           # still frames refine it
-    # A budget below the fixed costs traces nothing and says it is over budget.
-    _, late = FrameScheduler(renderer, 5.0, "hard", sampler=sampler, clock=model_clock()).frame(cameras[0])
-    assert late["rays"] == 0 and late["over_budget"]
+    # A budget below the fixed costs (8 ms) is missed whatever the frame does: it says it is over
+    # budget and traces the coarsest level, for a coarse image instead of none.
+    image, late = FrameScheduler(renderer, 5.0, "hard", sampler=sampler, clock=model_clock()).frame(cameras[0])
+    coarse_object_pixels = int(((pattern_levels(SIZE, SIZE) == 0) & scheduler._view.eligible).sum())
+    assert late["over_budget"] and late["rays"] == coarse_object_pixels and late["batches"] == 1
+    assert image_errors(image, full[0])["ssim"] > 0.4         # an empty image: 0.17
+    # Without coarse_first it traces nothing.
+    _, empty = FrameScheduler(renderer, 5.0, "hard", sampler=sampler, clock=model_clock(),
+                              coarse_first=False).frame(cameras[0])
+    assert empty["over_budget"] and empty["rays"] == 0
 
 
 class CoarseAwareClock(ModelClock):

@@ -22,7 +22,9 @@
     ``batch_share`` of the rays predicted to fit the time left (per-ray cost and per-batch
     overhead measured on the device, the per-ray cost updated after every batch, raised at
     once and lowered slowly), so a batch that is ``1 / batch_share`` times slower than
-    predicted still ends by the deadline. A frame that a per-ray estimate keeps from every
+    predicted still ends by the deadline. A frame whose fixed steps alone overran the target
+    is late whatever it does; it still traces the coarsest level (with ``coarse_first``), so
+    that it shows a coarse image instead of an empty one. A frame that a per-ray estimate keeps from every
     batch lowers that estimate (``STARVED_DECAY``, never below the cheapest rays measured), so
     a pessimistic calibration cannot starve the frames after it. While the view is still, the
     next frames go on down the same queue, keeping the rays already traced (progressive
@@ -394,8 +396,11 @@ class FrameScheduler:
             if self.coarse_first and coarse_left:
                 # The rest of the coarsest level (the queue's front) in one batch, if it fits with the
                 # smaller reserve that its completion buys; it may take all of that time, since a
-                # frame without it pays the larger reserve.
-                if cal.batch_ms + cal.coarse_ray_ms * coarse_left <= end - cal.reserve_ms - t_batch:
+                # frame without it pays the larger reserve. A frame whose deadline passed before
+                # its first ray (fixed steps longer than the target) is late whatever it traces:
+                # it traces the coarsest level too, so that it shows a coarse image, not none.
+                late = rays == 0 and t_batch >= end
+                if late or cal.batch_ms + cal.coarse_ray_ms * coarse_left <= end - cal.reserve_ms - t_batch:
                     n, kind = coarse_left, "coarse"
             if not n:
                 left = end - cal.reserve_for(coarse_left == 0) - t_batch
