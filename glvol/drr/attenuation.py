@@ -39,6 +39,7 @@ __all__ = [
 ]
 
 #: Liquid water, photon energy (keV) -> mass attenuation coefficient μ/ρ (cm²/g), NIST (Hubbell & Seltzer).
+#: Every entry checked against "Water, Liquid" of NIST X-Ray Mass Attenuation Coefficients, Table 4.
 WATER_MASS_ATTENUATION = {
     20.0: 0.8096, 30.0: 0.3756, 40.0: 0.2683, 50.0: 0.2269, 60.0: 0.2059,
     80.0: 0.1837, 100.0: 0.1707, 150.0: 0.1505,
