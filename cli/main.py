@@ -86,6 +86,15 @@ def _with_viewport(camera, args):
     return camera
 
 
+def _scene_file_camera(sf, args):
+    """The scene file's camera (or the default one) at the file's ``[render]`` viewport, unless
+    ``--width`` / ``--height`` override it (applied later by :func:`_with_viewport`)."""
+    camera = sf.camera or sf.scene.default_camera()
+    if ("width" in sf.render or "height" in sf.render) and not (args.width or args.height):
+        camera = camera.with_viewport(sf.render.get("width", camera.width), sf.render.get("height", camera.height))
+    return camera
+
+
 def _options_from(args, base: dict):
     import glvol
 
@@ -183,11 +192,8 @@ def cmd_render(args):
     import glvol
 
     sf = glvol.load_scene(args.scene)
-    camera = sf.camera or sf.scene.default_camera()
     render_opts = {k: v for k, v in sf.render.items() if k not in ("width", "height")}
-    if ("width" in sf.render or "height" in sf.render) and not (args.width or args.height):
-        camera = camera.with_viewport(sf.render.get("width", camera.width), sf.render.get("height", camera.height))
-    _render_and_write(sf.scene, camera, _options_from(args, render_opts), args)
+    _render_and_write(sf.scene, _scene_file_camera(sf, args), _options_from(args, render_opts), args)
 
 
 def cmd_orbit(args):
@@ -202,7 +208,7 @@ def cmd_orbit(args):
         scene, camera, base = demo.scene, demo.camera, demo.render_options
     else:
         sf = glvol.load_scene(args.scene)
-        scene, camera = sf.scene, sf.camera or sf.scene.default_camera()
+        scene, camera = sf.scene, _scene_file_camera(sf, args)
         base = {k: v for k, v in sf.render.items() if k not in ("width", "height")}
     camera = _with_viewport(camera, args)
     if not (args.every >= 0 and args.still >= 0):

@@ -182,6 +182,17 @@ def test_orbit_holds_a_loose_frame_time_and_writes_frames_and_a_report(glctx, tm
     assert "scene file or --demo" in error_line(capsys.readouterr().err)
 
 
+def test_orbit_takes_the_viewport_of_the_scene_file(glctx, tmp_path, capsys):
+    # Without a [camera] the orbit turns the default camera, at the [render] viewport unless
+    # --width/--height say otherwise (the default camera's own is 512 x 512).
+    text = pathlib.Path(CSG_CUT).read_text()
+    start, end = text.index("[camera]"), text.index("[render]")
+    small = tmp_path / "small.toml"
+    small.write_text(text[:start] + text[end:].replace("[render]\n", "[render]\nwidth = 24\nheight = 16\n", 1))
+    assert main(["orbit", str(small), "--target-ms", "2000", "--frames", "1"]) == 0
+    assert "orbit 1 frames at 24x16" in capsys.readouterr().err
+
+
 # ---- error paths -------------------------------------------------------------------
 
 
