@@ -152,6 +152,11 @@ class FeatureMesh:
         raise GlvolError(f"unknown feature kind {kind!r}; known: {', '.join(FEATURE_KINDS)}")
 
 
+def _value_sample(volume) -> np.ndarray:
+    """At most ~2 M of the volume's values (every k-th), float64: enough for histograms and means."""
+    return volume.data.ravel()[:: max(1, volume.data.size // 2_000_000)].astype(np.float64)
+
+
 def _relative_to_data(tf, volume, values):
     if not tf.relative:
         return values
@@ -169,7 +174,7 @@ def default_iso_level(volume, transfer_function, bins: int = 128) -> float:
     lo, hi = volume.value_range
     if not hi > lo:
         raise SceneError(f"volume {volume.name!r} is constant ({lo}); it has no iso-surface")
-    sample = volume.data.ravel()[:: max(1, volume.data.size // 2_000_000)].astype(np.float64)
+    sample = _value_sample(volume)
     counts, edges = np.histogram(sample, bins=bins, range=(lo, hi))
     centres = 0.5 * (edges[:-1] + edges[1:])
     alpha = transfer_function.rgba(_relative_to_data(transfer_function, volume, centres))[:, 3]
@@ -192,11 +197,12 @@ def surface_opacity(volume, transfer_function, level: float, depth_voxels: float
     won with lines at a tenth of their priority). The weight is the opacity of a slab of
     ``depth_voxels`` smallest voxel edges of the typical enclosed voxel: with ``a`` the mean TF
     alpha of the voxels above ``level`` (per ``unit_distance``, :mod:`glvol.scene.transfer`),
-    ``1 - (1 - a)^(depth / unit_distance)``.
+    ``1 - (1 - a)^(depth / unit_distance)``. (Beyond the thesis, whose 4.6.2 draws every
+    iso-surface's lines at full priority.)
     """
     if not depth_voxels > 0:
         raise GlvolError(f"depth_voxels must be > 0, got {depth_voxels!r}")
-    values = volume.data.ravel()[:: max(1, volume.data.size // 2_000_000)].astype(np.float64)
+    values = _value_sample(volume)
     inside = values[values > level]
     if not len(inside):
         return 0.0

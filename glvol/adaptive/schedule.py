@@ -24,11 +24,11 @@
     once and lowered slowly), so a batch that is ``1 / batch_share`` times slower than
     predicted still ends by the deadline. A frame whose fixed steps alone overran the target
     is late whatever it does; it still traces the coarsest level (with ``coarse_first``), so
-    that it shows a coarse image instead of an empty one. A frame that a per-ray estimate keeps from every
-    batch lowers that estimate (``STARVED_DECAY``, never below the cheapest rays measured), so
-    a pessimistic calibration cannot starve the frames after it. While the view is still, the
-    next frames go on down the same queue, keeping the rays already traced (progressive
-    refinement); a view change restarts the queue.
+    that it shows a coarse image instead of an empty one. A frame that a per-ray estimate
+    keeps from every batch lowers that estimate (``STARVED_DECAY``, never below the cheapest
+    rays measured), so a pessimistic calibration cannot starve the frames after it. While the
+    view is still, the next frames go on down the same queue, keeping the rays already traced
+    (progressive refinement); a view change restarts the queue.
 
 Time comes from a clock: :class:`WallClock` (``time.perf_counter``; GPU work is finished
 before it is read, since every pass reads its result back) or :class:`ModelClock`, whose time
