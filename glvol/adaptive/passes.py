@@ -22,6 +22,12 @@ from .pattern import COARSE_SPACING, _check_spacing, pattern_levels
 STATE_BACKGROUND, STATE_UNTRACED, STATE_TRACED = -1.0, 0.0, 1.0
 
 
+def reconstruction_state(traced: np.ndarray, eligible: np.ndarray) -> np.ndarray:
+    """(H, W) float32 state image of :meth:`ReconstructPass.run`: traced pixels, eligible ones not
+    traced, and the rest (background, known to be 0)."""
+    return np.where(traced, STATE_TRACED, np.where(eligible, STATE_UNTRACED, STATE_BACKGROUND)).astype(np.float32)
+
+
 def dispatch_2d(program, width: int, height: int) -> None:
     """Run ``program`` over a width x height image (ceiling division; kernels guard their bounds)."""
     tile = layout.WORK_GROUPS["ADAPTIVE_TILE"]

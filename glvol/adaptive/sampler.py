@@ -17,7 +17,7 @@ from ..errors import GlvolError
 from ..render.fraglist import FragmentListRenderer, pixels_from_image_coordinates
 from ..scene.camera import Camera
 from .features import DEFAULT_FALLOFF_RADIUS, FeatureBuffer, scene_feature_meshes
-from .passes import STATE_BACKGROUND, STATE_TRACED, STATE_UNTRACED, ReconstructPass, upscale_bilinear
+from .passes import ReconstructPass, reconstruction_state, upscale_bilinear
 from .pattern import (COARSE_SPACING, PRIORITY_BUCKETS, PRIMARY_PRIORITY, RayPriority, finest_level,
                       pattern_levels, pattern_priority, select_sorted, select_threshold)
 
@@ -105,6 +105,11 @@ class AdaptiveSampler:
             self._pattern = {key: (levels, pattern_priority(levels, self.coarse_spacing))}
         return self._pattern[key]
 
+    def eligible(self, p_feat: np.ndarray) -> np.ndarray:
+        """(H, W) bool: pixels that may be traced, the object pixels of ``p_feat`` (-1 background),
+        or every pixel with ``sample_background``."""
+        return np.ones(p_feat.shape, bool) if self.sample_background else p_feat >= 0
+
     def render(self, camera: Camera, budget_rays: int = None, threshold: float = None) -> AdaptiveResult:
         """Render ``camera`` with ``budget_rays`` rays (sorted mode) or above ``threshold`` (threshold mode)."""
         if (budget_rays is None) == (threshold is None):
@@ -116,7 +121,7 @@ class AdaptiveSampler:
         levels, p_patt = self.pattern(camera.height, camera.width)
         p_feat = frame.p_feat
         background = p_feat < 0
-        eligible = np.ones_like(background) if self.sample_background else ~background
+        eligible = self.eligible(p_feat)
         feature = np.clip(p_feat, 0.0, 1.0)
         if threshold is not None:
             p_ray = self.ray_priority.with_threshold(threshold)(feature, p_patt)
@@ -131,8 +136,7 @@ class AdaptiveSampler:
         t2 = time.perf_counter()
         result = self.renderer.render(camera, pixels=pixels_from_image_coordinates(rows, cols, camera.height))
         t3 = time.perf_counter()
-        state = np.where(mask, STATE_TRACED, np.where(eligible, STATE_UNTRACED, STATE_BACKGROUND)).astype(np.float32)
-        image = self.reconstruct_pass.run(result.image, state)
+        image = self.reconstruct_pass.run(result.image, reconstruction_state(mask, eligible))
         t4 = time.perf_counter()
         rays = int(mask.sum())
         stats = {

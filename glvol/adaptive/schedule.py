@@ -50,7 +50,7 @@ import numpy as np
 from ..errors import GlvolError
 from ..render.fraglist import pixels_from_image_coordinates
 from ..scene.camera import Camera
-from .passes import STATE_BACKGROUND, STATE_TRACED, STATE_UNTRACED
+from .passes import reconstruction_state
 from .pattern import coarse_first, priority_order, select_threshold
 from .saliency import SALIENCY_WEIGHT, add_saliency, check_spacing, lattice_mask, saliency_priority
 from .sampler import AdaptiveSampler
@@ -270,7 +270,7 @@ class FrameScheduler:
         # once, here, not in the first frame (a 20k-face iso-surface: ~0.3 s); its background
         # is that of the reconstructions timed below.
         features, _ = self._timed("features", lambda: self.sampler.feature_buffer.render(camera))
-        eligible = np.ones((h, w), bool) if self.sampler.sample_background else features.p_feat >= 0
+        eligible = self.sampler.eligible(features.p_feat)
         lists, _ = self._timed("fragments", lambda: self.renderer.build_fragments(camera))
         empty = np.zeros(0, np.int64)
         batch_ms = max(self._trace(lists, camera, empty, empty)[1] for _ in range(2))
@@ -280,9 +280,8 @@ class FrameScheduler:
         colors = np.zeros((h, w, 4), np.float32)
 
         def reconstruct(traced):
-            state = np.where(traced, STATE_TRACED, np.where(eligible, STATE_UNTRACED, STATE_BACKGROUND))
-            run = lambda: self._timed("reconstruct",
-                                      lambda: self.sampler.reconstruct_pass.run(colors, state.astype(np.float32)))[1]
+            state = reconstruction_state(traced, eligible)
+            run = lambda: self._timed("reconstruct", lambda: self.sampler.reconstruct_pass.run(colors, state))[1]
             run()   # first run: shader compilation and texture allocation are not a frame's cost
             return max(run() for _ in range(2))
         # The slow cases with the coarsest level traced: rays of every level scattered over the
@@ -347,8 +346,7 @@ class FrameScheduler:
         sampler = self.sampler
         frame, timings["features"] = self._timed("features", lambda: sampler.feature_buffer.render(camera))
         p_feat = frame.p_feat
-        eligible = np.ones(p_feat.shape, bool) if sampler.sample_background else p_feat >= 0
-        return _ViewState(camera, p_feat, eligible, threshold=self.threshold if self.mode == "reactive" else None)
+        return _ViewState(camera, p_feat, sampler.eligible(p_feat), threshold=self.threshold if self.mode == "reactive" else None)
 
     def _add_saliency(self, lists, camera, start, timings) -> None:
         """Trace the saliency lattice (if it fits the time left) and add its saliency to ``p_feat``."""
@@ -497,8 +495,7 @@ class FrameScheduler:
     def _reconstruct(self, view) -> np.ndarray:
         if np.array_equal(view.traced, view.eligible):
             return view.colors.copy()     # everything traced: untraced pixels are background, 0
-        state = np.where(view.traced, STATE_TRACED, np.where(view.eligible, STATE_UNTRACED, STATE_BACKGROUND))
-        return self.sampler.reconstruct_pass.run(view.colors, state.astype(np.float32))
+        return self.sampler.reconstruct_pass.run(view.colors, reconstruction_state(view.traced, view.eligible))
 
     def release(self) -> None:
         self.sampler.release()

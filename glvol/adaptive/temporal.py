@@ -26,7 +26,7 @@ from ..errors import GlvolError
 from ..gl import layout
 from ..render.fraglist import FragmentLists, pixels_from_image_coordinates
 from ..scene.camera import Camera
-from .passes import STATE_BACKGROUND, STATE_TRACED, STATE_UNTRACED, ReconstructPass
+from .passes import ReconstructPass, reconstruction_state
 from .pattern import COARSE_SPACING, pattern_levels
 from .sampler import render_regular
 
@@ -192,8 +192,7 @@ class TemporalBaseline:
         known = covered.copy()
         known[rows, cols] = True
         known &= ~background
-        state = np.where(known, STATE_TRACED, np.where(background, STATE_BACKGROUND, STATE_UNTRACED))
-        image = self._reconstruct.run(colors, state.astype(np.float32))
+        image = self._reconstruct.run(colors, reconstruction_state(known, ~background))
         self._previous = (camera, image, depth)
         return image, {"rays": len(rows), "covered": float(covered.mean()), "frame_ms": (time.perf_counter() - t0) * 1e3}
 
