@@ -237,8 +237,9 @@ class FeatureLines:
     # ---- view-dependent -------------------------------------------------------------------
 
     def _per_view(self, view, name, compute):
-        """``compute()`` once per view: the three view-dependent kinds of a frame share n . v, k_r
-        and D_w k_r, and the two radial kinds the zero crossings of k_r."""
+        """``compute()`` once per view: the view-dependent kinds of a frame share the view vectors
+        and n . v, the contours and the exterior silhouette their zero crossings, and the two
+        radial kinds the zero crossings of k_r."""
         key = _view_key(view)
         if self._last_view[0] != key:
             self._last_view = (key, {})
@@ -247,16 +248,23 @@ class FeatureLines:
             results[name] = compute()
         return results[name]
 
+    def _view_of(self, view):
+        """:func:`_view` of the mesh's vertices, once per view."""
+        return self._per_view(view, "view", lambda: _view(view, self.curvature.vertices))
+
     def _ndotv(self, view):
-        return self._per_view(view, "ndotv", lambda: _dot(self.curvature.normals, _view(view, self.curvature.vertices)[0]))
+        return self._per_view(view, "ndotv", lambda: _dot(self.curvature.normals, self._view_of(view)[0]))
+
+    def _contour_crossings(self, view):
+        """Zero crossings of ``n . v``, shared by the contours and the exterior silhouette."""
+        return self._per_view(view, "contours", lambda: _zero_crossings(self._ndotv(view)[self.curvature.faces]))
 
     def _segments(self, crossings):
         return crossings.at(self.curvature.vertices, self.curvature.faces)
 
     def contours(self, view) -> LineSet:
         """Contours ``n . v = 0`` (the occluding contour generator plus its hidden parts)."""
-        c = self.curvature
-        cross = _zero_crossings(self._ndotv(view)[c.faces])
+        cross = self._contour_crossings(view)
         return LineSet("contours", self._segments(cross), np.ones(len(cross.face)), cross.face)
 
     def exterior_silhouette(self, view) -> LineSet:
@@ -270,9 +278,8 @@ class FeatureLines:
         the mesh entirely in front of the eye, or an orthographic camera.
         """
         c = self.curvature
-        v, eye, forward, perspective = _view(view, c.vertices)
-        ndotv = _dot(c.normals, v)
-        cross = _zero_crossings(ndotv[c.faces])
+        _, eye, forward, perspective = self._view_of(view)
+        cross = self._contour_crossings(view)
         segments = self._segments(cross)
         if not len(segments):
             return LineSet("exterior_silhouette", segments, np.ones(0), cross.face)
@@ -291,7 +298,7 @@ class FeatureLines:
 
         def radial():
             # k_r everywhere (its zero set), D_w k_r only at the corners of the faces it crosses.
-            v, _, _, _ = _view(view, c.vertices)
+            v = self._view_of(view)[0]
             ndotv = self._ndotv(view)
             cross = _zero_crossings(_radial_terms(c, v, ndotv, derivative=False)[0][c.faces])
             corners = np.unique(c.faces[cross.face])
