@@ -16,10 +16,14 @@ def _backend_arg(p):
                    help="OpenGL backend (default: GLVOL_BACKEND or auto = EGL, then OSMesa)")
 
 
-def _render_args(p):
-    p.add_argument("-o", "--output", required=True, help="output image (.png or .exr)")
+def _viewport_args(p):
     p.add_argument("--width", type=int, help="viewport width in pixels")
     p.add_argument("--height", type=int, help="viewport height in pixels")
+
+
+def _render_args(p):
+    p.add_argument("-o", "--output", required=True, help="output image (.png or .exr)")
+    _viewport_args(p)
     p.add_argument("--step-factor", type=float, help="common step = factor x smallest active voxel edge")
     p.add_argument("--renderer", choices=["fraglist", "depthpeel"], default="fraglist",
                    help="single-pass fragment lists (default) or the depth-peeling baseline")
@@ -352,8 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--every", type=int, default=1, help="with -o: write every N-th frame (default 1; 0 none)")
     p.add_argument("--compare", action="store_true", help="also render each frame in full and report the SSIM")
     p.add_argument("--json", metavar="PATH", help="per-frame stats and the deadline report as JSON")
-    p.add_argument("--width", type=int, help="viewport width in pixels")
-    p.add_argument("--height", type=int, help="viewport height in pixels")
+    _viewport_args(p)
     _adaptive_args(p)
     _backend_arg(p)
     p.set_defaults(func=cmd_orbit)
