@@ -375,7 +375,7 @@ def _load_nifti(p: pathlib.Path, name: str):
             data += target(int(inter))
     else:
         data = (raw.astype(np.float64) * slope + inter).astype(np.float32)
-    return Volume(data, world_from_voxel=img.affine, name=name)
+    return Volume(data, object_from_voxel=img.affine, name=name)
 
 
 def _load_inv3(p: pathlib.Path, name: str):
@@ -621,7 +621,7 @@ def _load(name: str, kind: str):
 def volume(name: str):
     """Load volume dataset ``name`` as a :class:`glvol.scene.Volume`.
 
-    NIfTI affines become ``world_from_voxel`` (integer scaling is applied in
+    NIfTI affines become ``object_from_voxel`` (integer scaling is applied in
     integers, so ``chest_ct`` is int16 HU); ``head_ct`` and ``liver`` get
     ``diag(spacing)``.
 

@@ -50,7 +50,7 @@ def _box_world(leaf_volume: Volume, world_from_object, lo_frac, hi_frac, name) -
     """A box covering fractions [lo_frac, hi_frac] of a volume's world bounding box."""
     lo, hi = leaf_volume.box_corners_voxel()
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    world = transform.transform_points(world_from_object @ leaf_volume.world_from_voxel, corners)
+    world = transform.transform_points(world_from_object @ leaf_volume.object_from_voxel, corners)
     wlo, whi = world.min(axis=0), world.max(axis=0)
     span = whi - wlo
     return Mesh.box(wlo + span * np.asarray(lo_frac), wlo + span * np.asarray(hi_frac), name=name)
@@ -64,7 +64,7 @@ def demo_scene(width: int = 512, height: int = 512) -> DemoScene:
     gm = _volume("mni_gm", notes)
 
     heart = Volume(np.isin(labels.data, HEART_AND_VESSEL_LABELS).astype(np.uint8) * 255,
-                   world_from_voxel=labels.world_from_voxel, name="heart+vessels")
+                   object_from_voxel=labels.object_from_voxel, name="heart+vessels")
 
     # The chest: bone TF, shaded; a box opens the front on the +x side (world RAS: +x is the
     # patient's right, +y anterior, +z superior).
@@ -76,7 +76,7 @@ def demo_scene(width: int = 512, height: int = 512) -> DemoScene:
 
     # The head: MNI space moved onto the top of the chest.
     lo, hi = ct.box_corners_voxel()
-    ct_corners = transform.transform_points(ct.world_from_voxel, np.array([lo, hi]))
+    ct_corners = transform.transform_points(ct.object_from_voxel, np.array([lo, hi]))
     ct_top = float(ct_corners[:, 2].max())
     ct_center_xy = ct_corners[:, :2].mean(axis=0)
     head_from_mni = transform.translation((ct_center_xy[0], ct_center_xy[1] - 10.0, ct_top + 60.0))

@@ -5,7 +5,7 @@ bit-identical arrays (the only noise comes from generators with fixed seeds).
 Value ranges are realistic so that transfer functions written for the real data
 work on the phantoms too.
 
-Volumes are centred on the origin (``world_from_voxel`` maps the middle of the
+Volumes are centred on the origin (``object_from_voxel`` maps the middle of the
 grid to (0, 0, 0)). Anatomical phantoms use RAS axes like NIfTI and the MNI
 templates: i -> +x patient right, j -> +y anterior, k -> +z superior.
 Anatomy is sized to the field of view, so a small grid still holds a whole
@@ -113,7 +113,7 @@ def _texture(shape, sigma_vox, seed):
 def _volume(data, affine, name):
     from .scene import Volume
 
-    return Volume(data, world_from_voxel=affine, name=name)
+    return Volume(data, object_from_voxel=affine, name=name)
 
 
 # ---- chest ---------------------------------------------------------------------------

@@ -42,7 +42,7 @@ def test_downsampling_averages_blocks_and_keeps_the_box_in_place():
     assert d.shape == (8, 10, 6)
     assert d.data[1, 2, 3] == pytest.approx(v.data[2:4, 4:6, 6:8].mean())
     # The box of whole voxels (voxel centres +- 0.5) covers the same world region.
-    corner = lambda vol, p: (vol.world_from_voxel @ np.array([*p, 1.0]))[:3]
+    corner = lambda vol, p: (vol.object_from_voxel @ np.array([*p, 1.0]))[:3]
     assert np.allclose(corner(d, (-0.5, -0.5, -0.5)), corner(v, (-0.5, -0.5, -0.5)))
     assert np.allclose(corner(d, np.array(d.shape) - 0.5), corner(v, np.array(v.shape) - 0.5))
 

@@ -80,8 +80,8 @@ def test_chest_ct_is_int16_hu_with_nifti_affine():
 
     v = D.volume("chest_ct")
     img = nibabel.load(str(D.path("chest_ct")))
-    np.testing.assert_allclose(v.world_from_voxel, img.affine)
-    assert nibabel.aff2axcodes(v.world_from_voxel) == ("L", "A", "S")
+    np.testing.assert_allclose(v.object_from_voxel, img.affine)
+    assert nibabel.aff2axcodes(v.object_from_voxel) == ("L", "A", "S")
     assert v.data.dtype == np.int16
     assert v.data[0, 0, 0] == int(img.dataobj[0, 0, 0])  # integer scaling == nibabel's float scaling
 
@@ -89,7 +89,7 @@ def test_chest_ct_is_int16_hu_with_nifti_affine():
 def test_head_ct_spacing_affine_and_orientation():
     _need("head_ct")
     v = D.volume("head_ct")
-    np.testing.assert_allclose(v.world_from_voxel, np.diag([*v.spacing, 1.0]))
+    np.testing.assert_allclose(v.object_from_voxel, np.diag([*v.spacing, 1.0]))
     # the stored matrix is (z, y, x); the Volume is (x, y, z) so spacing lines up with the axes
     data, spacing, info = D.parse_inv3(D.path("head_ct"))
     assert tuple(info["matrix"]["shape"]) == v.shape[::-1]

@@ -82,7 +82,7 @@ def chain_rule_reference(vol, views, targets, pose, step, mode, kind="log"):
     "trilinear" the exact derivative of the trilinear interpolant (its cell's 8 voxels, as
     glsl/ad/volume_gradient.glsl).
     """
-    voxel_from_volume = np.linalg.inv(vol.volume_from_voxel)
+    voxel_from_volume = np.linalg.inv(vol.object_from_voxel)
     gradient_volumes = np.gradient(vol.mu)  # d μ / d voxel along i, j, k
 
     def voxel_from_world(x):

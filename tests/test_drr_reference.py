@@ -207,8 +207,8 @@ def test_downsampled_volume_keeps_box_and_mean():
     coarse = vol.downsampled((2, 3, 2))
     assert coarse.shape == (4, 2, 2)
     assert coarse.mu.mean() == pytest.approx(vol.mu.mean())
-    corners = lambda v: v.volume_from_voxel[:3, :3] @ np.array([np.full(3, -0.5), np.array(v.shape) - 0.5]).T \
-        + v.volume_from_voxel[:3, 3:4]
+    corners = lambda v: v.object_from_voxel[:3, :3] @ np.array([np.full(3, -0.5), np.array(v.shape) - 0.5]).T \
+        + v.object_from_voxel[:3, 3:4]
     np.testing.assert_allclose(corners(coarse), corners(vol), atol=1e-12)
 
 

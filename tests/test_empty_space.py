@@ -87,7 +87,7 @@ def sparse_scene(affine=None) -> Scene:
     """A blob in a big box, most of it transparent under the TF."""
     data = np.zeros((48, 40, 36), np.float32)
     data[8:24, 10:22, 6:20] = blob_volume(16).data[:, :12, :14]
-    volume = Volume(data, world_from_voxel=affine) if affine is not None else Volume(data, spacing=1.0)
+    volume = Volume(data, object_from_voxel=affine) if affine is not None else Volume(data, spacing=1.0)
     tf = TransferFunction([[0, 1, 0.5, 0.2, 0.0], [40, 1, 0.5, 0.2, 0.0], [200, 1, 0.9, 0.6, 0.3]])
     return Scene([Leaf(volume=volume, transfer_function=tf, shading=Phong(), name="sparse")], lights=[Light("headlight")])
 

@@ -16,9 +16,9 @@ def test_volume_phantoms_are_deterministic(name):
     assert isinstance(a, Volume)
     assert a.data.dtype == b.data.dtype
     np.testing.assert_array_equal(a.data, b.data)
-    np.testing.assert_array_equal(a.world_from_voxel, b.world_from_voxel)
+    np.testing.assert_array_equal(a.object_from_voxel, b.object_from_voxel)
     # centred on the origin
-    centre = a.world_from_voxel @ np.append((np.asarray(a.shape) - 1) / 2.0, 1.0)
+    centre = a.object_from_voxel @ np.append((np.asarray(a.shape) - 1) / 2.0, 1.0)
     np.testing.assert_allclose(centre[:3], 0.0, atol=1e-9)
 
 

@@ -266,12 +266,12 @@ def test_ct_files_nrrd_npy_nifti(tmp_path, encoding):
     _write_nrrd(tmp_path / "ct.nrrd", hu.data, (8.0, 8.0, 8.0), (-44.0, -36.0, -28.0), encoding)
     ct = load_ct(tmp_path / "ct.nrrd")
     np.testing.assert_array_equal(ct.data, hu.data)
-    np.testing.assert_allclose(ct.world_from_voxel, hu.world_from_voxel)
+    np.testing.assert_allclose(ct.object_from_voxel, hu.object_from_voxel)
     np.save(tmp_path / "ct.npy", hu.data)
     assert load_ct(tmp_path / "ct.npy", spacing=8.0).shape == (12, 10, 8)
     import nibabel
 
-    nibabel.save(nibabel.Nifti1Image(hu.data, hu.world_from_voxel), str(tmp_path / "ct.nii.gz"))
+    nibabel.save(nibabel.Nifti1Image(hu.data, hu.object_from_voxel), str(tmp_path / "ct.nii.gz"))
     np.testing.assert_array_equal(load_ct(tmp_path / "ct.nii.gz").data, hu.data)
     with pytest.raises(SceneError, match="spacing is only for .npy"):
         load_ct(tmp_path / "ct.nrrd", spacing=1.0)

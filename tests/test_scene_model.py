@@ -7,7 +7,7 @@ the message, so a bad scene fails where it is built, not inside a shader.
 
 Conventions used throughout (see docs/rendering-model.md):
 
-* lengths are millimetres; ``world_from_voxel`` maps voxel indices (voxel
+* lengths are millimetres; ``object_from_voxel`` maps voxel indices (voxel
   centres at integers) to the volume's object frame;
 * a volume covers the box of whole voxels, ``[-0.5, n - 0.5]`` in voxel
   coordinates;
@@ -134,31 +134,31 @@ def test_volume_wrong_length_spacing_is_a_scene_error(spacing):
 def test_volume_scalar_spacing_is_isotropic():
     v = Volume(cube(), spacing=0.5)
     assert v.spacing == (0.5, 0.5, 0.5)
-    np.testing.assert_array_equal(v.world_from_voxel, np.diag([0.5, 0.5, 0.5, 1.0]))
+    np.testing.assert_array_equal(v.object_from_voxel, np.diag([0.5, 0.5, 0.5, 1.0]))
 
 
 def test_volume_spacing_and_affine_together_rejected():
     with pytest.raises(SceneError, match="not both"):
-        Volume(cube(), spacing=(1, 1, 1), world_from_voxel=np.eye(4))
+        Volume(cube(), spacing=(1, 1, 1), object_from_voxel=np.eye(4))
 
 
 def test_volume_singular_affine_rejected():
     a = np.diag([1.0, 1.0, 0.0, 1.0])
     with pytest.raises(SceneError, match="singular"):
-        Volume(cube(), world_from_voxel=a)
+        Volume(cube(), object_from_voxel=a)
     b = np.eye(4)
     b[:3, 2] = b[:3, 0] + b[:3, 1]  # third column in the plane of the first two
     with pytest.raises(SceneError, match="singular"):
-        Volume(cube(), world_from_voxel=b)
+        Volume(cube(), object_from_voxel=b)
 
 
 def test_volume_bad_affine_shape_and_last_row_rejected():
     with pytest.raises(SceneError, match=r"\(4, 4\)"):
-        Volume(cube(), world_from_voxel=np.eye(3))
+        Volume(cube(), object_from_voxel=np.eye(3))
     a = np.eye(4)
     a[3, 0] = 1.0
     with pytest.raises(SceneError, match="last row"):
-        Volume(cube(), world_from_voxel=a)
+        Volume(cube(), object_from_voxel=a)
 
 
 @pytest.mark.parametrize("shape", [(4,), (4, 4), (2, 2, 2, 2)])
@@ -176,11 +176,11 @@ def test_volume_spacing_is_derived_from_affine_column_norms():
     # voxel axes: i scaled 0.7 and flipped (LAS-like), j 0.9, k 2.5; rotated 25 deg about z; translated
     linear = transform.rotation((0, 0, 1), 25.0) @ np.diag([-0.7, 0.9, 2.5, 1.0])
     a = transform.translation((10, -20, 30)) @ linear
-    v = Volume(cube(), world_from_voxel=a)
+    v = Volume(cube(), object_from_voxel=a)
     np.testing.assert_allclose(v.spacing, (0.7, 0.9, 2.5), rtol=1e-12)
     assert v.min_spacing == pytest.approx(0.7)
-    np.testing.assert_array_equal(v.world_from_voxel, a)
-    np.testing.assert_allclose(v.voxel_from_world @ a, np.eye(4), atol=1e-12)
+    np.testing.assert_array_equal(v.object_from_voxel, a)
+    np.testing.assert_allclose(v.voxel_from_object @ a, np.eye(4), atol=1e-12)
 
 
 def test_volume_value_range_and_normalized():
@@ -246,9 +246,9 @@ def test_volume_load_nifti_keeps_affine_and_integer_ct(tmp_path):
 
     v = Volume.load(p)
     # The affine is the file's, exactly (the header stores it in float32, hence the 1e-6 to ours).
-    np.testing.assert_array_equal(v.world_from_voxel, nibabel.load(p).affine)
-    np.testing.assert_allclose(v.world_from_voxel, affine, atol=1e-6)
-    assert nibabel.aff2axcodes(v.world_from_voxel) == ("L", "A", "S")
+    np.testing.assert_array_equal(v.object_from_voxel, nibabel.load(p).affine)
+    np.testing.assert_allclose(v.object_from_voxel, affine, atol=1e-6)
+    assert nibabel.aff2axcodes(v.object_from_voxel) == ("L", "A", "S")
     np.testing.assert_allclose(v.spacing, (0.7, 0.9, 2.5), rtol=1e-6)
     # Integer data with an integer intercept stays integer (HU in int16), values exact.
     assert v.data.dtype == np.int16
@@ -527,7 +527,7 @@ def test_leaf_bad_transform_names_the_leaf():
 
 def test_volume_leaf_default_boundary_is_box_of_whole_voxels():
     a = transform.translation((5, -3, 2)) @ transform.rotation((1, 1, 0), 30.0) @ np.diag([0.5, 1.5, 2.0, 1.0])
-    vol = Volume(cube(), world_from_voxel=a)
+    vol = Volume(cube(), object_from_voxel=a)
     leaf = Leaf(volume=vol, transfer_function=TransferFunction.preset("mip_ramp"))
     n = np.asarray(vol.shape, float)
     corners_voxel = np.array([[x, y, z] for x in (-0.5, n[0] - 0.5) for y in (-0.5, n[1] - 0.5)
@@ -540,7 +540,7 @@ def test_volume_leaf_default_boundary_is_box_of_whole_voxels():
     assert np.all(d.min(axis=1) < 1e-9) and np.all(d.min(axis=0) < 1e-9)
     assert signed_volume(got, leaf.boundary.faces.astype(np.int64)) == pytest.approx(abs(np.linalg.det(a[:3, :3])) * n.prod())
     # a flipped (LAS) affine still gives an outward box
-    flipped = volume_box_mesh(Volume(cube(), world_from_voxel=np.diag([-1.0, 1.0, 1.0, 1.0])))
+    flipped = volume_box_mesh(Volume(cube(), object_from_voxel=np.diag([-1.0, 1.0, 1.0, 1.0])))
     assert signed_volume(flipped.vertices, flipped.faces.astype(np.int64)) > 0
 
 

@@ -63,7 +63,7 @@ def asymmetric_volume() -> Volume:
     world_from_voxel = np.eye(4)
     world_from_voxel[:3, :3] = rotation_xyz(20, 35, -50) @ np.diag([1.0, -1.4, 0.8])  # det < 0: a reflection
     world_from_voxel[:3, 3] = (10.0, -5.0, 3.0)
-    return Volume(data.astype(np.float32), world_from_voxel=world_from_voxel, name="asymmetric")
+    return Volume(data.astype(np.float32), object_from_voxel=world_from_voxel, name="asymmetric")
 
 
 def rotation_xyz(*degrees) -> np.ndarray:
@@ -146,7 +146,7 @@ def test_orthographic_rotated_reflected_volume_agrees_with_glvol(glctx):
 def test_placement_reproduces_voxel_centres():
     """VTK's image frame (voxel at ijk * spacing) mapped by the rigid matrix lands where glvol puts it."""
     volume = asymmetric_volume()
-    data, spacing, world_from_image = vtk_peer.vtk_image_placement(volume.data, volume.world_from_voxel)
+    data, spacing, world_from_image = vtk_peer.vtk_image_placement(volume.data, volume.object_from_voxel)
     assert np.allclose(world_from_image[:3, :3].T @ world_from_image[:3, :3], np.eye(3))
     assert np.linalg.det(world_from_image[:3, :3]) > 0
     assert np.allclose(spacing, [1.0, 1.4, 0.8])
@@ -155,8 +155,8 @@ def test_placement_reproduces_voxel_centres():
     image_points = np.c_[ijk * spacing, np.ones(20)]
     vtk_world = (world_from_image @ image_points.T).T[:, :3]
     for (i, j, k), p in zip(ijk, vtk_world):
-        voxel = np.round((volume.voxel_from_world @ np.r_[p, 1.0])[:3]).astype(int)
-        assert np.allclose((volume.world_from_voxel @ np.r_[voxel, 1.0])[:3], p)
+        voxel = np.round((volume.voxel_from_object @ np.r_[p, 1.0])[:3]).astype(int)
+        assert np.allclose((volume.object_from_voxel @ np.r_[voxel, 1.0])[:3], p)
         assert data[i, j, k] == volume.data[tuple(voxel)]
 
 

@@ -253,7 +253,7 @@ def iso_surface(volume, level: float, world_from_voxel=None, simplify_faces: int
         ms.meshing_remove_unreferenced_vertices()
         m = ms.current_mesh()
         verts, faces = m.vertex_matrix(), m.face_matrix()
-    matrix = volume.world_from_voxel if world_from_voxel is None else np.asarray(world_from_voxel, float)
+    matrix = volume.object_from_voxel if world_from_voxel is None else np.asarray(world_from_voxel, float)
     world = verts @ matrix[:3, :3].T + matrix[:3, 3]
     return FeatureMesh(world, np.asarray(faces, np.int64), np.eye(4), name, (time.perf_counter() - start) * 1e3,
                        float(weight))

@@ -192,7 +192,7 @@ def accuracy(renderer: DrrRenderer, view: CArm, step: float, repeats: int) -> li
 
 def _air_padded(volume: AttenuationVolume, voxels: int = 2) -> AttenuationVolume:
     """``volume`` with ``voxels`` of air (μ = 0) around it, same voxel placement inside."""
-    m = np.array(volume.volume_from_voxel, dtype=np.float64)
+    m = np.array(volume.object_from_voxel, dtype=np.float64)
     m[:3, 3] -= m[:3, :3] @ np.full(3, float(voxels))
     return AttenuationVolume(np.pad(volume.mu, voxels), m)
 

@@ -117,13 +117,13 @@ def grid_from_volume(volume: AttenuationVolume) -> np.ndarray:
     Raises
     ------
     glvol.errors.SceneError
-        ``volume_from_voxel`` has sheared or mirrored axes (the peers get an axis-aligned grid).
+        ``object_from_voxel`` has sheared or mirrored axes (the peers get an axis-aligned grid).
     """
-    m = np.asarray(volume.volume_from_voxel, dtype=np.float64)
+    m = np.asarray(volume.object_from_voxel, dtype=np.float64)
     spacing = np.linalg.norm(m[:3, :3], axis=0)
     direction = m[:3, :3] / spacing
     if not np.allclose(direction.T @ direction, np.eye(3), atol=1e-9) or np.linalg.det(direction) < 0:
-        raise SceneError(f"DRR peers: volume_from_voxel must have orthogonal, right-handed axes, got "
+        raise SceneError(f"DRR peers: object_from_voxel must have orthogonal, right-handed axes, got "
                          f"{m[:3, :3].tolist()}")
     volume_from_grid = np.eye(4)
     volume_from_grid[:3, :3], volume_from_grid[:3, 3] = direction, m[:3, 3]

@@ -76,7 +76,7 @@ def _shrunk(volume: Volume, factor: int) -> Volume:
         return volume
     scale = np.diag([factor, factor, factor, 1.0])
     return Volume(np.ascontiguousarray(volume.data[::factor, ::factor, ::factor]),
-                  world_from_voxel=volume.world_from_voxel @ scale, name=f"{volume.name}/{factor}")
+                  object_from_voxel=volume.object_from_voxel @ scale, name=f"{volume.name}/{factor}")
 
 
 def _volumes(shrink: int):
@@ -103,7 +103,7 @@ TF_PAIRS = {  # (T1 map, grey-matter map)
 
 def scene_for(t1: Volume, gm: Volume, pair: str) -> Scene:
     kind_t1, kind_gm = TF_PAIRS[pair]
-    center = 0.5 * (t1.world_from_voxel[:3, 3] + (t1.world_from_voxel @ [*(np.array(t1.shape) - 1.0), 1.0])[:3])
+    center = 0.5 * (t1.object_from_voxel[:3, 3] + (t1.object_from_voxel @ [*(np.array(t1.shape) - 1.0), 1.0])[:3])
     leaves = [Leaf(volume=t1, transfer_function=_tf(kind_t1, (0.9, 0.85, 0.8), f"{pair}-t1"), shading=Phong(), name="T1 map"),
               Leaf(volume=gm, transfer_function=_tf(kind_gm, (1.0, 0.55, 0.3), f"{pair}-gm"), shading=Phong(), name="grey matter")]
     light = Light("point", position=tuple(center + np.array([120.0, -160.0, 140.0])), intensity=1.2)

@@ -88,7 +88,7 @@ def iso_surface(volume: Volume, level: float, faces: int, name: str) -> Mesh:
     data = np.pad(volume.data.astype(np.float32), 1, mode="constant", constant_values=float(volume.data.min()))
     verts, tris, _, _ = marching_cubes(data, level)
     verts -= 1.0  # undo the padding: voxel indices of the volume
-    world = (volume.world_from_voxel @ np.c_[verts, np.ones(len(verts))].T).T[:, :3]
+    world = (volume.object_from_voxel @ np.c_[verts, np.ones(len(verts))].T).T[:, :3]
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(world, tris.astype(np.int32)))
     ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(faces), preservetopology=True, preservenormal=True)

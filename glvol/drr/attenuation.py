@@ -80,11 +80,6 @@ def hu_to_mu(hu, mu_water_per_mm: float = None) -> np.ndarray:
     return np.maximum(0.0, mw * (1.0 + np.asarray(hu, dtype=np.float64) / 1000.0))
 
 
-def _affine_of(volume):
-    m = getattr(volume, "volume_from_voxel", None)
-    return volume.world_from_voxel if m is None else m
-
-
 @dataclass(frozen=True, eq=False)
 class AttenuationVolume:
     """A float64 grid of linear attenuation μ and its placement.
@@ -93,16 +88,17 @@ class AttenuationVolume:
     ----------
     mu : (nx, ny, nz) float, mm⁻¹
         μ at voxel centres (integer indices); finite and >= 0.
-    volume_from_voxel : (4, 4) float
-        Voxel indices -> the volume frame in mm (what :class:`glvol.scene.Volume`
-        calls ``world_from_voxel``; the pose then places that frame in the world).
+    object_from_voxel : (4, 4) float
+        Voxel indices -> the volume's object frame in mm (the same affine as
+        :attr:`glvol.scene.Volume.object_from_voxel`; the pose then places that frame
+        in the world, and the DRR code calls it the volume frame).
 
     The volume occupies the box [−0.5, n − 0.5] in voxel coordinates; samples are
     trilinear with clamp-to-edge (docs/rendering-model.md).
     """
 
     mu: np.ndarray
-    volume_from_voxel: np.ndarray
+    object_from_voxel: np.ndarray
 
     def __post_init__(self):
         mu = np.array(self.mu, dtype=np.float64)  # a copy: the caller's array is not frozen
@@ -112,11 +108,11 @@ class AttenuationVolume:
             raise SceneError(f"AttenuationVolume: {int(np.count_nonzero(~np.isfinite(mu)))} NaN/Inf values in mu")
         if mu.min() < 0:
             raise SceneError(f"AttenuationVolume: mu must be >= 0 mm^-1, got min {mu.min()!r}")
-        m = as_affine(self.volume_from_voxel, "AttenuationVolume volume_from_voxel").copy()
+        m = as_affine(self.object_from_voxel, "AttenuationVolume object_from_voxel").copy()
         mu.setflags(write=False)
         m.setflags(write=False)
         object.__setattr__(self, "mu", mu)
-        object.__setattr__(self, "volume_from_voxel", m)
+        object.__setattr__(self, "object_from_voxel", m)
 
     @property
     def shape(self) -> tuple:
@@ -125,12 +121,12 @@ class AttenuationVolume:
     @property
     def spacing(self) -> tuple:
         """Voxel edge lengths, mm."""
-        return tuple(float(s) for s in np.linalg.norm(self.volume_from_voxel[:3, :3], axis=0))
+        return tuple(float(s) for s in np.linalg.norm(self.object_from_voxel[:3, :3], axis=0))
 
     @classmethod
     def from_hu(cls, volume, energy_kev: float = DEFAULT_EFFECTIVE_KEV) -> "AttenuationVolume":
         """μ of a CT in Hounsfield units (a :class:`glvol.scene.Volume`), via :func:`hu_to_mu`."""
-        return cls(hu_to_mu(volume.data, mu_water(energy_kev)), _affine_of(volume))
+        return cls(hu_to_mu(volume.data, mu_water(energy_kev)), volume.object_from_voxel)
 
     @classmethod
     def box(cls, shape, spacing, mu: float, centre=(0.0, 0.0, 0.0)) -> "AttenuationVolume":
@@ -158,7 +154,7 @@ class AttenuationVolume:
         mu = mu.reshape(n[0], f[0], n[1], f[1], n[2], f[2]).mean(axis=(1, 3, 5))
         old_from_new = np.diag([f[0], f[1], f[2], 1.0])
         old_from_new[:3, 3] = (np.asarray(f) - 1) / 2.0
-        return AttenuationVolume(mu, self.volume_from_voxel @ old_from_new)
+        return AttenuationVolume(mu, self.object_from_voxel @ old_from_new)
 
 
 @dataclass(frozen=True, eq=False)

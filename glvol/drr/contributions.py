@@ -125,7 +125,7 @@ def volume_gradient_at(mu: np.ndarray, p_voxel: np.ndarray, mode: str, gradient_
 
 
 def _voxel_from_world(volume: AttenuationVolume, pose: Pose, x) -> np.ndarray:
-    return np.linalg.inv(volume.volume_from_voxel) @ pose.with_x(x).volume_from_world()
+    return np.linalg.inv(volume.object_from_voxel) @ pose.with_x(x).volume_from_world()
 
 
 def gradient_contributions(volume: AttenuationVolume, view: CArm, target, pose: Pose, step_mm: float = None,

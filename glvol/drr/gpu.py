@@ -181,7 +181,7 @@ class DrrRenderer:
         self._texels = np.ascontiguousarray(volume.mu.transpose(2, 1, 0), dtype=np.float32)  # (nz, ny, nx)
         self.mu_texture = self._texture3d(self._texels, 1)
         self.gradient_texture = None  # RGBA32F, made on first use of "precomputed"
-        self._voxel_from_volume = np.linalg.inv(volume.volume_from_voxel)
+        self._voxel_from_volume = np.linalg.inv(volume.object_from_voxel)
         self._buffers = {}
         self._pixels = 0
         self._partials = None

@@ -62,8 +62,7 @@ def roi_points(centre=(0.0, 0.0, 0.0), size_mm: float = ROI_SIZE_MM, per_axis: i
 
 def roi_centre(volume) -> np.ndarray:
     """(3,) centre of a volume's box in its volume frame, mm (a natural ROI centre)."""
-    m = getattr(volume, "volume_from_voxel", None)
-    m = volume.world_from_voxel if m is None else m
+    m = volume.object_from_voxel
     n = np.asarray(volume.shape, dtype=np.float64)
     return m[:3, :3] @ ((n - 1.0) / 2.0) + m[:3, 3]
 

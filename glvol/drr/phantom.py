@@ -132,7 +132,7 @@ def pelvis_ct(shape=(64, 64, 64), spacing=4.0):
     hu[~body] = PELVIS_HU["air"]
     affine = np.diag([sp[0], sp[1], sp[2], 1.0])
     affine[:3, 3] = -centre
-    return Volume(np.rint(np.clip(hu, -1000, 3000)).astype(np.int16), world_from_voxel=affine,
+    return Volume(np.rint(np.clip(hu, -1000, 3000)).astype(np.int16), object_from_voxel=affine,
                   name="phantom:pelvis_ct")
 
 

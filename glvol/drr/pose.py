@@ -19,8 +19,9 @@ and ``world_from_volume0`` the volume's placement at x = 0 (identity in Alg. 3,
 where H maps window straight to object coordinates). Translations are in mm,
 angles in radians.
 
-"Volume" frame here is the frame of the :class:`glvol.scene.Volume` affine: the
-volume's ``world_from_voxel`` maps voxel indices to it.
+"Volume" frame here is the volume's object frame: ``object_from_voxel`` of a
+:class:`glvol.scene.Volume` or an ``AttenuationVolume`` maps voxel indices to it (the
+name "volume" is kept because the GLSL uniforms and the generated adjoints carry it).
 """
 from __future__ import annotations
 
@@ -114,13 +115,11 @@ class Pose:
         Parameters
         ----------
         volume : glvol.scene.Volume or glvol.drr.attenuation.AttenuationVolume
-            Anything with ``shape`` and ``volume_from_voxel`` (or a Volume's
-            ``world_from_voxel``, which maps voxels to the volume frame).
+            Anything with ``shape`` and ``object_from_voxel`` (voxels to the volume frame).
         x : (6,) float
         """
         n = np.asarray(volume.shape, dtype=np.float64)
-        m = getattr(volume, "volume_from_voxel", None)
-        m = volume.world_from_voxel if m is None else m
+        m = volume.object_from_voxel
         centre_volume = m[:3, :3] @ ((n - 1.0) / 2.0) + m[:3, 3]
         return cls(x=x, centre_world=(0.0, 0.0, 0.0), world_from_volume0=translation(-centre_volume))
 

@@ -183,7 +183,7 @@ def ray_box_intervals(volume: AttenuationVolume, carm: CArm, pose: Pose) -> dict
     """
     _check_inputs(volume, carm, pose)
     origins, directions, lengths = carm.rays()  # world: (H, W, 3), (H, W, 3), (H, W)
-    voxel_from_world = np.linalg.inv(volume.volume_from_voxel) @ pose.volume_from_world()
+    voxel_from_world = np.linalg.inv(volume.object_from_voxel) @ pose.volume_from_world()
     a, b = voxel_from_world[:3, :3], voxel_from_world[:3, 3]
     o = origins @ a.T + b  # (H, W, 3) voxel coordinates of the source
     w = directions @ a.T  # (H, W, 3) voxels per mm along the ray

@@ -1,7 +1,7 @@
 """Files of a registration: CT volumes (NIfTI, NRRD, npy) and X-ray images (EXR, PNG, DICOM).
 
 * CT values are Hounsfield units (→ μ by :func:`glvol.drr.hu_to_mu`). NIfTI keeps its
-  affine (``world_from_voxel``); NRRD (read with pynrrd) uses ``space directions`` /
+  affine (``object_from_voxel``); NRRD (read with pynrrd) uses ``space directions`` /
   ``space origin`` or ``spacings``; ``.npy``
   has no geometry, so ``spacing`` (mm) is given by the caller (default 1 mm).
 * X-rays are returned as (rows, columns) float64, attenuation-bright (the "log" target kind
@@ -57,7 +57,7 @@ def read_nrrd(path):
     data = np.ascontiguousarray(data)
     if data.dtype == np.float64 or data.dtype.kind == "u" and data.dtype.itemsize > 2 or data.dtype.kind == "i" and data.dtype.itemsize > 2:
         data = data.astype(np.float32)
-    return Volume(data, world_from_voxel=m, name=path.name)
+    return Volume(data, object_from_voxel=m, name=path.name)
 
 
 def load_ct(path, spacing=None):

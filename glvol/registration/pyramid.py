@@ -94,7 +94,7 @@ def ct_level(volume: AttenuationVolume, factors) -> AttenuationVolume:
     if f == (1, 1, 1):
         return volume
     mu = _gaussian(volume.mu, [PREFILTER_SIGMA_PER_FACTOR * v if v > 1 else 0.0 for v in f])
-    return AttenuationVolume(np.maximum(mu, 0.0), volume.volume_from_voxel).downsampled(f)
+    return AttenuationVolume(np.maximum(mu, 0.0), volume.object_from_voxel).downsampled(f)
 
 
 def smooth_ct(volume: AttenuationVolume, sigma_mm: float) -> AttenuationVolume:
@@ -105,7 +105,7 @@ def smooth_ct(volume: AttenuationVolume, sigma_mm: float) -> AttenuationVolume:
     if s == 0:
         return volume
     mu = _gaussian(volume.mu, [s / sp for sp in volume.spacing])
-    return AttenuationVolume(np.maximum(mu, 0.0), volume.volume_from_voxel)
+    return AttenuationVolume(np.maximum(mu, 0.0), volume.object_from_voxel)
 
 
 @dataclass(frozen=True, eq=False)

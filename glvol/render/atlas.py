@@ -40,7 +40,7 @@ def downsample_volume(volume: Volume, factor: int) -> Volume:
     # New voxel q covers old voxels q*f .. q*f + f - 1: centre at old index q*f + (f - 1)/2.
     old_from_new = np.diag([factor, factor, factor, 1.0])
     old_from_new[:3, 3] = (factor - 1) / 2.0
-    return Volume(d.astype(np.float32), world_from_voxel=volume.world_from_voxel @ old_from_new, name=f"{volume.name}/{factor}")
+    return Volume(d.astype(np.float32), object_from_voxel=volume.object_from_voxel @ old_from_new, name=f"{volume.name}/{factor}")
 
 
 def pack_shelves(sizes, limit: int):

@@ -103,7 +103,7 @@ class EmptySpacePass:
     """Classify bricks for a TF and generate the boundary between full and empty ones.
 
     ``run(atlas_volume, ranges, tf_map, table_row)`` -> :class:`BoundaryBuffers`, where
-    ``atlas_volume`` is the volume as stored in the atlas (its data and world_from_voxel),
+    ``atlas_volume`` is the volume as stored in the atlas (its data and object_from_voxel),
     ``ranges`` from :func:`brick_ranges`, ``tf_map`` the leaf's (scale, bias) of
     u = clamp(w * scale + bias) and ``table_row`` its (TABLE_SIZE, 4) TF table.
     """
@@ -143,7 +143,7 @@ class EmptySpacePass:
             boundary, _ = self.glctx.programs.compute(self.BOUNDARY)
             vertices.bind_to_storage_buffer(b["BINDING_BOUNDARY_VERTICES"])
             counter.bind_to_storage_buffer(b["BINDING_BOUNDARY_COUNTER"])
-            object_from_voxel = np.asarray(volume.world_from_voxel, np.float64)
+            object_from_voxel = np.asarray(volume.object_from_voxel, np.float64)
             set_uniforms(boundary, {
                 "brickCount": tuple(int(c) for c in count),
                 "brickSize": self.brick_size,

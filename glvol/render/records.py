@@ -106,7 +106,7 @@ def leaf_records(order, atlas, tf_table, csg: CsgLayout) -> bytes:
         if leaf.is_volume:
             slot = atlas.slots[id(leaf.volume)]
             stored = slot.volume
-            world_from_voxel = leaf.world_from_object @ stored.world_from_voxel
+            world_from_voxel = leaf.world_from_object @ stored.object_from_voxel
             voxel_from_world = np.linalg.inv(world_from_voxel)
             atlas_from_world = atlas.atlas_from_voxel(leaf.volume) @ voxel_from_world
             gradient_to_world[:3, :3] = voxel_from_world[:3, :3].T

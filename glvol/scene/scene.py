@@ -94,7 +94,7 @@ class Leaf:
 
     @property
     def world_from_voxel(self) -> np.ndarray:
-        return self.world_from_object @ self.volume.world_from_voxel
+        return self.world_from_object @ self.volume.object_from_voxel
 
     def world_step(self) -> float:
         """Smallest voxel edge of the volume in world mm (the leaf's sampling step at factor 1)."""
@@ -107,7 +107,7 @@ def volume_box_mesh(volume: Volume) -> Mesh:
 
     lo, hi = volume.box_corners_voxel()
     box = Mesh.box(lo, hi, name=f"{volume.name}-box")
-    return Mesh(transform_points(volume.world_from_voxel, box.vertices), box.faces, name=box.name)
+    return Mesh(transform_points(volume.object_from_voxel, box.vertices), box.faces, name=box.name)
 
 
 CSG_OPS = ("union", "intersection", "difference")

@@ -23,8 +23,8 @@ class Volume:
         converted when lossless; NaN and Inf are rejected.
     spacing : (3,) float, mm, optional
         Voxel size along i, j, k. Default 1 mm. Not allowed together with
-        ``world_from_voxel`` (which already contains the spacing).
-    world_from_voxel : (4, 4) float, optional
+        ``object_from_voxel`` (which already contains the spacing).
+    object_from_voxel : (4, 4) float, optional
         Affine from voxel indices to the volume's object frame in mm (a NIfTI
         affine). Default ``diag(spacing)``.
     name : str
@@ -36,18 +36,18 @@ class Volume:
 
     data: np.ndarray
     spacing: tuple = None
-    world_from_voxel: np.ndarray = None
+    object_from_voxel: np.ndarray = None
     name: str = "volume"
     _range: tuple = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
         self.data = _coerce_data(self.data, self.name)
-        if self.world_from_voxel is not None and self.spacing is not None:
+        if self.object_from_voxel is not None and self.spacing is not None:
             raise SceneError(
-                f"volume {self.name!r}: give either spacing or world_from_voxel, not both "
+                f"volume {self.name!r}: give either spacing or object_from_voxel, not both "
                 "(the affine already contains the spacing)"
             )
-        if self.world_from_voxel is None:
+        if self.object_from_voxel is None:
             sp = np.asarray(1.0 if self.spacing is None else self.spacing, dtype=np.float64).reshape(-1)
             if sp.size == 1:
                 sp = np.repeat(sp, 3)
@@ -55,17 +55,17 @@ class Volume:
                 raise SceneError(f"volume {self.name!r}: spacing must be one number or three (mm), got {np.asarray(self.spacing).tolist()}")
             if not np.all(np.isfinite(sp)) or np.any(sp <= 0):
                 raise SceneError(f"volume {self.name!r}: spacing must be positive and finite, got {sp.tolist()}")
-            self.world_from_voxel = np.diag([sp[0], sp[1], sp[2], 1.0])
-        self.world_from_voxel = as_affine(self.world_from_voxel, f"volume {self.name!r} world_from_voxel")
-        self.spacing = tuple(float(s) for s in np.linalg.norm(self.world_from_voxel[:3, :3], axis=0))
+            self.object_from_voxel = np.diag([sp[0], sp[1], sp[2], 1.0])
+        self.object_from_voxel = as_affine(self.object_from_voxel, f"volume {self.name!r} object_from_voxel")
+        self.spacing = tuple(float(s) for s in np.linalg.norm(self.object_from_voxel[:3, :3], axis=0))
 
     @property
     def shape(self) -> tuple:
         return self.data.shape
 
     @property
-    def voxel_from_world(self) -> np.ndarray:
-        return np.linalg.inv(self.world_from_voxel)
+    def voxel_from_object(self) -> np.ndarray:
+        return np.linalg.inv(self.object_from_voxel)
 
     @property
     def min_spacing(self) -> float:
@@ -93,7 +93,7 @@ class Volume:
     def load(cls, path, spacing=None, name=None) -> "Volume":
         """Load ``.npy``, ``.npz`` (first array, or ``data`` with optional ``spacing``) or NIfTI.
 
-        NIfTI orientation is honoured: the image affine becomes ``world_from_voxel``.
+        NIfTI orientation is honoured: the image affine becomes ``object_from_voxel``.
         """
         path = os.fspath(path)
         name = name or os.path.basename(path)
@@ -111,7 +111,7 @@ class Volume:
                 data = data.astype(np.int64)  # integer data with an integer intercept (CT in HU) stays integer
             if spacing is not None:
                 raise SceneError(f"volume {name!r}: spacing comes from the NIfTI header; do not pass it")
-            return cls(_squeeze3(data, name), world_from_voxel=img.affine, name=name)
+            return cls(_squeeze3(data, name), object_from_voxel=img.affine, name=name)
         if lower.endswith(".npy"):
             return cls(_squeeze3(np.load(path), name), spacing=spacing, name=name)
         if lower.endswith(".npz"):
