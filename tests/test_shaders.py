@@ -1,4 +1,4 @@
-"""Shader assembly: include guards, the preprocessor's errors and line map, specialization."""
+"""Shader assembly: include guards, the preprocessor's errors and line map, conditionals, specialization."""
 import re
 from pathlib import Path
 
@@ -7,6 +7,7 @@ import pytest
 import glvol
 from glvol.errors import ShaderError
 from glvol.gl import layout
+from glvol.gl.preprocess import Conditionals, evaluate, line_directive, line_origin, parse_directive
 from glvol.gl.shader import GLSL_ROOT, assemble
 from glvol.render.records import gpu_leaf_order
 from glvol.scene import Difference, Leaf, Material, Mesh, Phong, Scene, Surface
@@ -74,6 +75,58 @@ def test_compile_errors_point_at_the_source_file_and_line(glctx, tmp_path, monke
 
     with pytest.raises(ShaderError, match=r"glsl/lib/broken.glsl:3"):
         ProgramCache(glctx.ctx).compute("entry.comp")
+
+
+def kept_lines(text: str) -> list:
+    """The code lines the conditionals keep of ``text``."""
+    conditionals, kept = Conditionals(), []
+    for line in text.splitlines():
+        directive = parse_directive(line)
+        if directive is None:
+            kept += [line] if conditionals.active else []
+        elif not conditionals.apply(directive):
+            raise AssertionError(f"not a conditional or macro directive: {line}")
+    conditionals.close()
+    return kept
+
+
+def test_conditionals_take_one_branch_and_skip_conditions_in_disabled_blocks():
+    text = ("#define N 3\n#if N > 4\nno\n#elif N == 3 && !defined(M)\nyes1\n#else\nno\n#endif\n"
+            "#if 0\n#if UNDEFINED_BUT_NOT_EVALUATED\nno\n#else\nno\n#endif\n#define M 1\n#endif\n"
+            "#ifndef M\nyes2\n#endif\n#undef N\n#ifdef N\nno\n#endif\n#  if defined N || (7 / 2 == 3) // why\nyes3\n#endif")
+    assert kept_lines(text) == ["yes1", "yes2", "yes3"]
+
+
+@pytest.mark.parametrize("expression, value", [
+    ("A && !B", 1), ("A + 2 * 3", 7), ("(A + 2) * 3", 9), ("-7 / 2", -3), ("-7 % 2", -1), ("0x10u >> 2", 4),
+    ("~0", -1), ("C", 1), ("defined(C) && defined D", 0), ("A < 2 == 1", 1), ("1 || 0 && 0", 1)])
+def test_if_expressions_follow_glsl_precedence(expression, value):
+    assert evaluate(expression, {"A": "1", "B": "0", "C": "A"}) == value
+
+
+@pytest.mark.parametrize("text, message", [
+    ("#if TYPO\n#endif", r"'TYPO' is not a defined macro"),
+    ("#define A x\n#if A\n#endif", r"'x' is not a defined macro"),
+    ("#if 1.0\n#endif", r"integer expressions only"),
+    ("#if 1 / 0\n#endif", r"division by zero"),
+    ("#else", r"#else without #if"),
+    ("#endif", r"#endif without #if"),
+    ("#if 1\n#else\n#elif 1\n#endif", r"#elif after #else"),
+    ("#ifdef X", r"#if without #endif"),
+    ("#define F(x) x", r"only object-like"),
+])
+def test_conditionals_reject_what_glsl_rejects(text, message):
+    with pytest.raises(ShaderError, match=message):
+        kept_lines(text)
+
+
+def test_line_map_round_trips_the_file_table():
+    files = ("a.comp", "lib/b.glsl")
+    directive = parse_directive(line_directive(1, 42))
+    number, source = (int(word) for word in directive.argument.split())
+    assert directive.name == "line" and line_origin(number, files, source) == ("glsl/lib/b.glsl", 42)
+    assert line_origin(number, files) == ("glsl/lib/b.glsl", 42)  # drivers that drop the source number
+    assert line_origin(7, files, 1) == ("glsl/lib/b.glsl", 7) and line_origin(7, files) == ("glsl/a.comp", 7)
 
 
 def test_layout_constants_are_emitted_only_where_used(tmp_path):

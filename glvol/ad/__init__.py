@@ -16,10 +16,10 @@ invocation's own contribution, e.g. per-pixel gradient images; ``run_adjoint_row
 Subset
 ------
 ``#version 430``; ``layout(local_size_x/y/z = N) in;``; object-like ``#define``;
-``#ifdef/#ifndef/#if defined/#else/#endif``; uniforms float, int, uint, bool,
-vec2/3/4, ivec/uvec, mat2/3/4, sampler3D; std430 buffer blocks without instance name
-(float/int/uint members, arrays); global ``const``; helper functions with ``in``
-scalar/vector/matrix parameters and a single final ``return``; local declarations;
+``#if/#ifdef/#ifndef/#elif/#else/#endif`` (:mod:`glvol.gl.preprocess`); uniforms float,
+int, uint, bool, vec2/3/4, ivec/uvec, mat2/3/4, sampler3D; std430 buffer blocks without
+instance name (float/int/uint members, arrays); global ``const``; helper functions with
+``in`` scalar/vector/matrix parameters and a single final ``return``; local declarations;
 ``= += -= *= /=`` on variables, components (``p.x``, ``p.xy``, ``m[1][2]``) and output
 elements; ``++``/``--`` statements; scalar/vector/matrix arithmetic; swizzles;
 constructors; ``for (int i = a; i < b; ++i)`` (``<=``, ``i += c``) with bounds from

@@ -6,7 +6,9 @@ from pathlib import Path
 
 from ..errors import ADError
 from . import syntax as S
-from .transform import FLOAT_SHAPES, Emitter, Lowerer, is_float, ncomp
+from .emit import Emitter
+from .lower import Lowerer
+from .types import FLOAT_SHAPES, comp_suffix, is_float, ncomp
 
 GLSL_AD = Path(__file__).resolve().parents[2] / "glsl" / "ad"
 VOLUME_GRADIENTS = ("central", "trilinear", "precomputed")
@@ -109,22 +111,16 @@ def _reads_diff(kernel: S.Kernel, diff) -> dict:
     """Which helper functions read a differentiable uniform, directly or through callees."""
     out = {}
     for name, fn in kernel.functions.items():  # source order: callees come first in GLSL
-        used = S_names(fn.body)
+        used = S.names_in(fn.body)
         out[name] = bool(used & set(diff)) or any(out.get(c) for c in used if c in kernel.functions and c != name)
     return out
-
-
-def S_names(body):
-    from .transform import _names
-
-    return _names(body)
 
 
 def _check_calls(kernel: S.Kernel):
     """Reject recursion (GLSL forbids it too) with the line of the call."""
     graph = {}
     for name, fn in kernel.functions.items():
-        graph[name] = sorted(c for c in _calls(fn.body) if c in kernel.functions)
+        graph[name] = sorted(c for c in S.calls_in(fn.body) if c in kernel.functions)
     state = {}
 
     def visit(n, path):
@@ -142,27 +138,12 @@ def _check_calls(kernel: S.Kernel):
             visit(n, [n])
 
 
-def _calls(node, out=None):
-    out = set() if out is None else out
-    if isinstance(node, list):
-        for n in node:
-            _calls(n, out)
-    elif isinstance(node, S.Call):
-        out.add(node.fn)
-        _calls(node.args, out)
-    elif isinstance(node, S.Node):
-        for v in vars(node).values():
-            if isinstance(v, (S.Node, list)):
-                _calls(v, out)
-    return out
-
-
 def _all_identifiers(kernel: S.Kernel) -> set:
     names = set(kernel.uniforms) | set(kernel.consts) | set(kernel.functions) | set(kernel.defines)
     for b in kernel.buffers:
         names |= {m[1] for m in b.members} | {b.block}
     for fn in kernel.functions.values():
-        names |= S_names(fn.body) | {p[2] for p in fn.params}
+        names |= S.names_in(fn.body) | {p[2] for p in fn.params}
     return names
 
 
@@ -295,8 +276,6 @@ def build(kernel: S.Kernel, options: ADOptions) -> AdjointKernel:
                "    // every invocation writes its row (early returns left ad_invocation only)")
     for p in params:
         for i in range(p.size):
-            from .transform import comp_suffix
-
             out.append(f"    {store}(d_{p.name}{comp_suffix(p.type, i)}, {p.offset + i}u);")
     out += ["}", ""]
     text = "\n".join(out)

@@ -1,8 +1,9 @@
-"""Parsing of the glvol.ad GLSL subset: a line preprocessor, a lark LALR grammar, a small AST.
+"""Parsing of the glvol.ad GLSL subset: directive lines, a lark LALR grammar, a small AST.
 
-The preprocessor handles only directive lines (``#version``, ``#line``, object-like
-``#define NAME value``, ``#ifdef``/``#ifndef``/``#if defined``/``#else``/``#endif``,
-``#undef``) and the ``// ad:`` pragmas; the language itself is parsed by the grammar
+Directive lines go through glvol's one preprocessor (:mod:`glvol.gl.preprocess`: object-like
+``#define``/``#undef``, ``#if``/``#ifdef``/``#ifndef``/``#elif``/``#else``/``#endif``, the
+``#line`` map of assembled sources); of the other directives only ``#version 430`` is in the
+subset. The ``// ad:`` pragmas are collected; the language itself is parsed by the grammar
 below. Every node keeps the line of its origin so errors read ``file:line``.
 """
 from __future__ import annotations
@@ -12,7 +13,8 @@ from dataclasses import dataclass, field
 
 import lark
 
-from ..errors import ADError
+from ..errors import ADError, ShaderError
+from ..gl.preprocess import Conditionals, line_origin, parse_directive
 
 # ----------------------------------------------------------------------------- grammar
 
@@ -301,89 +303,125 @@ class Kernel:
         return ADError(f"{self.where(line)}: {reason}\n    {self.source_line(line)}", line=line)
 
 
+# ----------------------------------------------------------------------------- AST queries
+
+
+def nodes_in(tree):
+    """Every node of a statement, an expression or a list of them, depth first, each before its children."""
+    if isinstance(tree, list):
+        for item in tree:
+            yield from nodes_in(item)
+    elif isinstance(tree, Node):
+        yield tree
+        for value in vars(tree).values():
+            if isinstance(value, (Node, list)):
+                yield from nodes_in(value)
+
+
+def names_in(tree) -> set:
+    """Every identifier a statement or expression mentions (assignment targets included)."""
+    return {node.id for node in nodes_in(tree) if isinstance(node, Name)}
+
+
+def calls_in(tree) -> set:
+    """The names of the functions (and constructors) a statement or expression calls."""
+    return {node.fn for node in nodes_in(tree) if isinstance(node, Call)}
+
+
+def walk_statements(statements):
+    """Every statement of a body and of the bodies nested in it (a for loop's init included), in source order."""
+    for statement in statements:
+        yield statement
+        if isinstance(statement, If):
+            yield from walk_statements(statement.then)
+            yield from walk_statements(statement.other or [])
+        elif isinstance(statement, For):
+            yield statement.init
+            yield from walk_statements(statement.body)
+        elif isinstance(statement, Block):
+            yield from walk_statements(statement.body)
+
+
+def assigned_variable(target):
+    """The variable an assignment target writes (``p`` of ``p.x``, ``m[1][2]``), None if it is not a name."""
+    while isinstance(target, (Member, Index)):
+        target = target.a
+    return target.id if isinstance(target, Name) else None
+
+
+def as_assignment(statement):
+    """A Decl, Assign or ``++``/``--`` statement as (variable, op, value, target node); None for other statements.
+
+    ``target`` is None for a declaration; ``i++`` reads as ``i += 1``.
+    """
+    if isinstance(statement, Decl):
+        return (statement.name, "=", statement.init, None)
+    if isinstance(statement, Assign):
+        return (assigned_variable(statement.target), statement.op, statement.value, statement.target)
+    if isinstance(statement, ExprStmt) and isinstance(statement.expr, IncDec):
+        one = Num(statement.line, "1", "int")
+        return (assigned_variable(statement.expr.a), "+=" if statement.expr.op == "++" else "-=", one, statement.expr.a)
+    return None
+
+
 # ----------------------------------------------------------------------------- preprocessor
 
 
 def _preprocess(text: str, name: str, files=None):
-    """Blank directive lines, drop inactive #if blocks, collect defines and pragmas."""
-    out, origins, defines, define_lines, pragmas = [], [], {}, [], []
-    stack = []  # (active, taken)
+    """Blank directive lines, drop inactive #if blocks, collect defines and pragmas.
+
+    Conditional compilation is :class:`glvol.gl.preprocess.Conditionals` (the one preprocessor);
+    here the directives it does not handle are checked against the subset, and ``#line``
+    directives of an assembled source are read back into ``origins`` (file, line).
+    """
+    out, origins, define_lines, pragmas = [], [], [], []
+    conditionals = Conditionals()
     file, number = name, 0
     files = files or ()
-    active = True
     for raw in text.splitlines():
         number += 1
         s = raw.strip()
         origins.append((file, number))
-        if s.startswith("#"):
-            words = s[1:].split()
-            d = words[0] if words else ""
-            rest = words[1:]
+        directive = parse_directive(raw)
+        if directive is not None:
             here = f"{file}:{number}"
-            if d in ("ifdef", "ifndef"):
-                cond = (rest[0] in defines) == (d == "ifdef")
-                stack.append((active, active and cond))
-                active = active and cond
-            elif d == "if":
-                expr = " ".join(rest).replace(" ", "")
-                neg = expr.startswith("!")
-                expr = expr.lstrip("!")
-                if expr.startswith("defined(") and expr.endswith(")"):
-                    cond = expr[8:-1] in defines
-                elif expr.isdigit():
-                    cond = int(expr) != 0
-                elif expr in defines and defines[expr].isdigit():
-                    cond = int(defines[expr]) != 0
-                else:
-                    raise ADError(f"{here}: #if supports only defined(NAME), !defined(NAME) or an integer, got {s!r}", line=number)
-                cond = cond != neg
-                stack.append((active, active and cond))
-                active = active and cond
-            elif d == "else":
-                if not stack:
-                    raise ADError(f"{here}: #else without #if", line=number)
-                outer, taken = stack[-1]
-                active = outer and not taken
-                stack[-1] = (outer, True)
-            elif d == "endif":
-                if not stack:
-                    raise ADError(f"{here}: #endif without #if", line=number)
-                active = stack.pop()[0]
-            elif not active:
+            d, rest = directive.name, directive.argument.split()
+            try:
+                handled = conditionals.apply(directive)
+            except ShaderError as exc:
+                raise ADError(f"{here}: {exc}", line=number) from None
+            if handled:
+                if d == "define" and conditionals.active:
+                    define_lines.append(s)
+            elif not conditionals.active:
                 pass
             elif d == "version":
                 if rest[:1] != ["430"]:
                     raise ADError(f"{here}: glvol.ad reads '#version 430' kernels, got {s!r}", line=number)
-            elif d == "define":
-                if not rest or "(" in rest[0]:
-                    raise ADError(f"{here}: only object-like '#define NAME value' is supported, got {s!r}", line=number)
-                defines[rest[0]] = " ".join(rest[1:])
-                define_lines.append(s)
-            elif d == "undef":
-                defines.pop(rest[0], None)
             elif d == "line":
-                n = int(rest[0])
-                fid = int(rest[1]) if len(rest) > 1 else None
-                if fid is not None and n >= 100000:
-                    fid, n = divmod(n, 100000)
-                if fid is not None:
-                    file = f"glsl/{files[fid]}" if fid < len(files) else f"<source {fid}>"
-                number = n - 1
+                source_id = int(rest[1]) if len(rest) > 1 else None
+                if source_id is None:
+                    line = int(rest[0])
+                else:
+                    file, line = line_origin(int(rest[0]), files, source_id)
+                number = line - 1
             elif d == "extension":
                 raise ADError(f"{here}: extensions are outside the subset (GL 4.3 core only): {s!r}", line=number)
             else:
                 raise ADError(f"{here}: unsupported preprocessor directive {s!r}", line=number)
             out.append("")
             continue
-        if not active:
+        if not conditionals.active:
             out.append("")
             continue
         if s.startswith("// ad:"):
             pragmas.append((len(out) + 1, s[len("// ad:"):].strip()))
         out.append(raw)
-    if stack:
-        raise ADError(f"{name}: #if without #endif")
-    return "\n".join(out) + "\n", origins, defines, define_lines, pragmas
+    try:
+        conditionals.close()
+    except ShaderError as exc:
+        raise ADError(f"{name}: {exc}") from None
+    return "\n".join(out) + "\n", origins, conditionals.macros, define_lines, pragmas
 
 
 # ----------------------------------------------------------------------------- tree -> AST

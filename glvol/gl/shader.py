@@ -11,9 +11,9 @@ assembler keeps that line first, then writes
    carries an include guard, so an include inside a disabled ``#if`` block and a
    later unconditional include of the same file both behave as in C.
 
-Compile errors are mapped back to ``glsl/<file>:<line>``. Some drivers (Mesa 22)
-ignore the source-string number of ``#line`` in their logs, so the file id is also
-encoded in the line number itself: ``#line (id * LINE_STRIDE + line) id``.
+Compile errors are mapped back to ``glsl/<file>:<line>`` through the ``#line`` map of
+:mod:`glvol.gl.preprocess` (which also holds the directive reader and the conditional
+compilation that glvol.ad and the tests apply to assembled sources).
 Programs are cached per context by the SHA-256 of their final sources.
 """
 from __future__ import annotations
@@ -26,13 +26,13 @@ from types import MappingProxyType
 
 from ..errors import ShaderError
 from . import layout
+from .preprocess import line_directive, line_origin, parse_directive
 
 GLSL_ROOT = Path(__file__).resolve().parents[2] / "glsl"
 MAX_INCLUDE_DEPTH = 16
-LINE_STRIDE = 100000  # line numbers of file id k start at k * LINE_STRIDE
 
-_INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$')
-_VERSION = re.compile(r"^\s*#\s*version\s+\d+")
+_INCLUDE_PATH = re.compile(r'^"([^"]+)"$')
+_VERSION_NUMBER = re.compile(r"^\d+")
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
@@ -54,13 +54,13 @@ class Source:
     files: tuple  # file id -> path relative to glsl/
 
     def location(self, reported_line: int) -> str:
-        file_id, line = divmod(reported_line, LINE_STRIDE)
-        name = self.files[file_id] if 0 <= file_id < len(self.files) else f"<source {file_id}>"
-        return f"glsl/{name}:{line}"
+        """``glsl/<file>:<line>`` of a line number in a driver's log."""
+        return "%s:%d" % line_origin(reported_line, self.files)
 
 
-def _line_directive(file_id: int, line: int) -> str:
-    return f"#line {file_id * LINE_STRIDE + line} {file_id}"
+def _is_version(directive) -> bool:
+    """Whether a :func:`~glvol.gl.preprocess.parse_directive` result is ``#version <number>``."""
+    return directive is not None and directive.name == "version" and bool(_VERSION_NUMBER.match(directive.argument))
 
 
 def assemble(entry: str, defines=None, root: Path = None) -> Source:
@@ -86,17 +86,18 @@ def assemble(entry: str, defines=None, root: Path = None) -> Source:
             raise ShaderError(f"#include depth above {MAX_INCLUDE_DEPTH}: {' -> '.join(stack)}")
         fid = file_id(rel)
         if stack:
-            body.append(_line_directive(fid, 1))
+            body.append(line_directive(fid, 1))
         lines = path.read_text().splitlines()
         for number, line in enumerate(lines, start=1):
-            if number == 1 and not stack and _VERSION.match(line):
-                continue
-            if _VERSION.match(line):
+            directive = parse_directive(line)
+            if _is_version(directive):
+                if number == 1 and not stack:
+                    continue
                 raise ShaderError(f"glsl/{rel}:{number}: #version is allowed only on line 1 of an entry file")
-            m = _INCLUDE.match(line)
-            if m:
-                splice(m.group(1), stack + (rel,))
-                body.append(_line_directive(fid, number + 1))
+            included = _INCLUDE_PATH.match(directive.argument) if directive and directive.name == "include" else None
+            if included:
+                splice(included.group(1), stack + (rel,))
+                body.append(line_directive(fid, number + 1))
             else:
                 body.append(line)
 
@@ -104,9 +105,9 @@ def assemble(entry: str, defines=None, root: Path = None) -> Source:
     if not entry_path.is_file():
         raise ShaderError(f"shader file not found: glsl/{entry}")
     first = entry_path.read_text().splitlines()[:1]
-    if not first or not _VERSION.match(first[0]):
+    if not first or not _is_version(parse_directive(first[0])):
         raise ShaderError(f"glsl/{entry}:1: an entry file must start with #version 430")
-    body.append(_line_directive(file_id(entry), 2))
+    body.append(line_directive(file_id(entry), 2))
     splice(entry, ())
 
     text = "\n".join(body)
