@@ -2,8 +2,9 @@
 import numpy as np
 
 from glvol.bench import drr as bench
-from glvol.drr import AttenuationVolume, pelvis_ct
+from glvol.drr import AttenuationVolume
 from glvol.drr.gpu import DrrRenderer
+from glvol.phantoms import pelvis_ct
 
 
 def test_accuracy_rows_rank_the_gradients(glctx):

@@ -24,13 +24,13 @@ import numpy as np
 import pytest
 
 import glvol.ad as ad
-from glvol.drr import (AttenuationVolume, CArm, Pose, carm_orientation, cost, cost_gradient, drr, ncc, pelvis_ct,
-                       pyramid_object,
+from glvol.drr import (AttenuationVolume, CArm, Pose, carm_orientation, cost, cost_gradient, drr, ncc,
                        ray_box_intervals, simulate_xray, trilinear)
 from glvol.drr.contributions import volume_gradient_at
 from glvol.drr.gpu import DrrRenderer, similarity
 from glvol.errors import SceneError, SimilarityError
 from glvol.gl.shader import GLSL_ROOT
+from glvol.phantoms import pelvis_ct, pyramid_object
 
 STEP_MM = 3.0
 OFFSET = np.array([4.0, -3.0, 2.0, 0.03, -0.02, 0.04])  # t mm, angles rad: a registration start near the truth

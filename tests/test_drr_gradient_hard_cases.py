@@ -15,10 +15,11 @@ gradient, so its line search backs off (docs/drr.md, "Hard cases").
 import numpy as np
 import pytest
 
-from glvol.drr import AttenuationVolume, CArm, Pose, carm_orientation, drr, pelvis_ct, simulate_xray
+from glvol.drr import AttenuationVolume, CArm, Pose, carm_orientation, drr, simulate_xray
 from glvol.drr import contributions as C
 from glvol.drr.gpu import DrrRenderer
 from glvol.errors import SimilarityError
+from glvol.phantoms import pelvis_ct
 
 STEP_MM = 4.0
 OFFSET = np.array([4.0, -3.0, 2.0, 0.03, -0.02, 0.04])

@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 from glvol.drr import (DEFAULT_SPECTRUM, AttenuationVolume, CArm, Pose, Spectrum, capture_range, carm_orientation,
-                       cost, cost_gradient, distance, drr, hu_to_mu, log_convert, mtre, mu_water, ncc, pelvis_ct,
-                       pyramid_object, ray_box_intervals, roi_points, rotation_matrix, sample_offsets, sample_starts,
+                       cost, cost_gradient, distance, drr, hu_to_mu, log_convert, mtre, mu_water, ncc,
+                       ray_box_intervals, roi_points, rotation_matrix, sample_offsets, sample_starts,
                        simulate_xray, trilinear)
 from glvol.drr.mtre import bin_index
 from glvol.drr.pose import R_phi, R_psi, R_theta
 from glvol.errors import SceneError, SimilarityError
+from glvol.phantoms import pelvis_ct, pyramid_object
 from glvol.scene.transform import rotation, translation
 
 

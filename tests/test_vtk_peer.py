@@ -1,4 +1,4 @@
-"""VTK's GPU ray cast mapper as a peer (glvol/bench/vtk_peer.py) against glvol's own render.
+"""VTK's GPU ray cast mapper as a peer (glvol/bench/vtk_peer/) against glvol's own render.
 
 The VTK tests are skipped when VTK >= 9.4 is not installed (CI does not install it:
 ``pip install 'glvol[bench]'``); the placement and error tests need no VTK and always run.

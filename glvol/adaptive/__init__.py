@@ -8,8 +8,9 @@ kernel as a pixel list; diamond-square interpolation (:mod:`.passes`, 4.3.4) fil
 saliency as the lowest priorities (4.8.1), :mod:`.temporal` the frame blending and warping
 baselines (4.8).
 """
-from .features import (DEFAULT_FALLOFF_RADIUS, DEFAULT_PRIORITIES, FEATURE_KINDS, FeatureBuffer, FeatureFrame,
-                       FeatureMesh, default_iso_level, iso_surface, scene_feature_meshes)
+from ..features import FEATURE_KINDS, FeatureMesh, iso_surface
+from .features import (DEFAULT_FALLOFF_RADIUS, DEFAULT_PRIORITIES, FeatureBuffer, FeatureFrame, default_iso_level,
+                       scene_feature_meshes)
 from .passes import JumpFloodPass, PingPong, ReconstructPass, upscale_bilinear
 from .pattern import (COARSE_SPACING, RayPriority, finest_level, pattern_levels, pattern_priority, priority_order,
                       select_sorted, select_threshold)

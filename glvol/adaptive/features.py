@@ -18,24 +18,25 @@ of the camera's viewport:
    priority with a linear falloff ``p * max(0, 1 - d / falloff_radius)`` around it: ``p_feat``.
 
 Feature meshes: the boundary of every material leaf whose surface or interior is visible
-(mesh scenes), and for volume leaves an iso-surface (marching cubes from scikit-image) at a
-given level or at :func:`default_iso_level`, optionally Taubin-smoothed and simplified with
-pymeshlab (thesis 4.6.2), its lines weighted by the opacity of the material it encloses
-(:func:`surface_opacity`). Curvature, ridges and valleys are computed once per feature mesh.
+(mesh scenes), and for volume leaves an iso-surface (:func:`glvol.features.iso_surface`:
+marching cubes from scikit-image) at a given level or at :func:`default_iso_level`, optionally
+Taubin-smoothed and simplified with pymeshlab (thesis 4.6.2), its lines weighted by the opacity
+of the material it encloses (:func:`surface_opacity`). Curvature, ridges and valleys are
+computed once per feature mesh.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import moderngl
 import numpy as np
 
 from ..errors import GlvolError, SceneError
-from ..features import FeatureLines
+from ..features import FEATURE_KINDS, FeatureMesh, iso_surface
 from ..gl.context import GL_DEPTH_CLAMP, GLContext
 from ..gl.uniforms import mat4_uniform, set_uniforms
-from ..render.fraglist import clip_planes
+from ..render.scene_renderer import clip_planes
 from ..scene.camera import Camera
 from .passes import FeatureFalloffPass
 
@@ -50,11 +51,8 @@ DEFAULT_PRIORITIES = {
     "suggestive_contours": 0.4,
     "suggestive_highlights": 0.3,
 }
-FEATURE_KINDS = tuple(DEFAULT_PRIORITIES)
 #: Radius of the linear priority falloff around feature pixels, pixels.
 DEFAULT_FALLOFF_RADIUS = 6.0
-#: Marching cubes of a surface that is simplified anyway visits about this many voxels at most.
-MARCHING_VOXELS = 2_000_000
 #: Depth (voxels of the volume's smallest spacing) over which the material an iso-surface encloses
 #: must turn opaque for the surface to read as an edge in the image (:func:`surface_opacity`).
 EDGE_DEPTH_VOXELS = 4.0
@@ -78,78 +76,6 @@ def check_priorities(priorities) -> dict:
 
 
 # ---- feature meshes ---------------------------------------------------------------------------
-
-
-@dataclass(eq=False)
-class FeatureMesh:
-    """A triangle mesh whose lines go into the feature buffer.
-
-    Attributes
-    ----------
-    vertices : (n, 3) float, object frame (mm)
-    faces : (m, 3) int
-    world_from_object : (4, 4) float
-    name : str
-    build_ms : float
-        Time to extract it (iso-surfaces), ms.
-    weight : float in [0, 1]
-        Scales the priorities of its lines: 1 for mesh boundaries, the :func:`surface_opacity`
-        for the iso-surface of a translucent volume.
-    """
-
-    vertices: np.ndarray
-    faces: np.ndarray
-    world_from_object: np.ndarray = field(default_factory=lambda: np.eye(4))
-    name: str = "feature mesh"
-    build_ms: float = 0.0
-    weight: float = 1.0
-    _lines: FeatureLines = field(default=None, repr=False)
-
-    def __post_init__(self):
-        if not 0.0 <= float(self.weight) <= 1.0:
-            raise GlvolError(f"feature mesh {self.name!r}: weight must lie in [0, 1], got {self.weight!r}")
-        self.weight = float(self.weight)
-
-    @property
-    def lines(self) -> FeatureLines:
-        """Curvature and lines of this mesh (computed on first use, then cached)."""
-        if self._lines is None:
-            self._lines = FeatureLines(self.vertices, self.faces)
-        return self._lines
-
-    def object_camera(self, camera: Camera) -> Camera:
-        """``camera`` expressed in the object frame (contours are invariant under affine maps)."""
-        if np.allclose(self.world_from_object, np.eye(4)):
-            return camera
-        object_from_world = np.linalg.inv(self.world_from_object)
-        point = lambda p: object_from_world[:3, :3] @ p + object_from_world[:3, 3]
-        return Camera(point(camera.eye), point(camera.target), object_from_world[:3, :3] @ camera.up, camera.fov_y,
-                      camera.projection, camera.ortho_height, camera.width, camera.height)
-
-    def segments(self, kind: str, camera: Camera) -> np.ndarray:
-        """(k, 2, 3) float segments of ``kind`` for ``camera``, object frame."""
-        lines = self.lines
-        view = self.object_camera(camera)
-        if kind == "contours":
-            return lines.contours(view).segments
-        if kind == "exterior_silhouette":
-            if view.projection == "perspective":
-                # The silhouette test projects the mesh through the eye: it needs the mesh in front.
-                depth = (self.vertices - view.eye) @ (view.target - view.eye)
-                if np.all(depth <= 0):
-                    return np.zeros((0, 2, 3))          # behind the camera: nothing to see
-                if np.any(depth <= 0):
-                    return lines.contours(view).segments  # partly behind: every contour (a superset)
-            return lines.exterior_silhouette(view).segments
-        if kind == "suggestive_contours":
-            return lines.suggestive_contours(view).segments
-        if kind == "suggestive_highlights":
-            return lines.suggestive_highlights(view).segments
-        if kind == "ridges":
-            return lines.ridges().segments
-        if kind == "valleys":
-            return lines.valleys().segments
-        raise GlvolError(f"unknown feature kind {kind!r}; known: {', '.join(FEATURE_KINDS)}")
 
 
 def _value_sample(volume) -> np.ndarray:
@@ -210,53 +136,6 @@ def surface_opacity(volume, transfer_function, level: float, depth_voxels: float
     voxel = float(min(volume.spacing))
     unit = transfer_function.unit_distance or voxel
     return float(1.0 - (1.0 - min(alpha, 1.0)) ** (depth_voxels * voxel / unit))
-
-
-def marching_step(shape, simplify_faces) -> int:
-    """Voxel step of marching cubes: 1, or, for a surface simplified anyway, the step that
-    visits at most :data:`MARCHING_VOXELS` voxels (a 512 x 512 x 133 CT: step 3, 58 -> ~4 s)."""
-    if simplify_faces is None:
-        return 1
-    return max(1, int(round((float(np.prod(shape)) / MARCHING_VOXELS) ** (1.0 / 3.0))))
-
-
-def iso_surface(volume, level: float, world_from_voxel=None, simplify_faces: int = None, taubin_steps: int = 10,
-                name: str = "iso-surface", step: int = None, weight: float = 1.0) -> FeatureMesh:
-    """Closed iso-surface of ``volume`` at ``level`` in world mm (thesis 4.6.2).
-
-    Marching cubes (scikit-image) on the volume padded by one voxel of its minimum, so the
-    surface closes at the volume's faces, on every ``step``-th voxel (default
-    :func:`marching_step`); then, when ``simplify_faces`` is given, Taubin smoothing, quadric
-    simplification to about that many faces and Taubin smoothing again (pymeshlab). ``weight``
-    becomes :attr:`FeatureMesh.weight`.
-    """
-    from skimage.measure import marching_cubes
-
-    start = time.perf_counter()
-    lo, hi = volume.value_range
-    if not lo < level < hi:
-        raise SceneError(f"iso level {level} of volume {volume.name!r} lies outside its value range ({lo}, {hi})")
-    data = np.pad(volume.data.astype(np.float32), 1, mode="constant", constant_values=float(lo))
-    step = marching_step(volume.shape, simplify_faces) if step is None else int(step)
-    if step < 1:
-        raise SceneError(f"marching cubes step must be >= 1 voxel, got {step}")
-    verts, faces, _, _ = marching_cubes(data, float(level), step_size=step)
-    verts = verts - 1.0
-    if simplify_faces is not None and len(faces) > simplify_faces:
-        import pymeshlab
-
-        ms = pymeshlab.MeshSet()
-        ms.add_mesh(pymeshlab.Mesh(verts.astype(np.float64), faces.astype(np.int32)))
-        ms.apply_coord_taubin_smoothing(stepsmoothnum=taubin_steps)
-        ms.meshing_decimation_quadric_edge_collapse(targetfacenum=int(simplify_faces), preservetopology=True)
-        ms.apply_coord_taubin_smoothing(stepsmoothnum=taubin_steps)
-        ms.meshing_remove_unreferenced_vertices()
-        m = ms.current_mesh()
-        verts, faces = m.vertex_matrix(), m.face_matrix()
-    matrix = volume.object_from_voxel if world_from_voxel is None else np.asarray(world_from_voxel, float)
-    world = verts @ matrix[:3, :3].T + matrix[:3, 3]
-    return FeatureMesh(world, np.asarray(faces, np.int64), np.eye(4), name, (time.perf_counter() - start) * 1e3,
-                       float(weight))
 
 
 def scene_feature_meshes(scene, iso_levels=None, simplify_faces: int = 20000) -> list:

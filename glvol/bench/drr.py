@@ -51,10 +51,11 @@ import time
 
 import numpy as np
 
-from ..drr import AttenuationVolume, CArm, Pose, carm_orientation, drr, ncc, pelvis_ct, simulate_xray
+from ..drr import AttenuationVolume, CArm, Pose, carm_orientation, drr, ncc, simulate_xray
 from ..drr import contributions
 from ..drr.gpu import DrrRenderer
 from ..gl.context import shared_context
+from ..phantoms import pelvis_ct
 
 TIMING_COLUMNS = [("volume", "volume"), ("detector", "detector"), ("step_mm", "d mm"), ("drr_ms", "DRR ms"),
            ("f_ms", "f = E ms"), ("ad_central_ms", "AD central ms"), ("ad_precomputed_ms", "AD precomp. ms"),

@@ -42,10 +42,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..drr import AttenuationVolume, CArm, Pose, carm_orientation, pelvis_ct, sample_starts, simulate_xray
+from ..drr import AttenuationVolume, CArm, Pose, carm_orientation, sample_starts, simulate_xray
 from ..drr.gpu import DrrRenderer
 from ..drr.mtre import SUCCESS_MTRE_MM, capture_range, roi_centre, roi_points
 from ..gl.context import shared_context
+from ..phantoms import pelvis_ct
 from ..registration import Registration, RegistrationError, RegistrationOptions
 
 COLUMNS = {

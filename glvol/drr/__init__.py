@@ -7,12 +7,12 @@
   :func:`distance` and :func:`cost` (Eq. 5.1), :func:`cost_gradient` (central differences).
 * :func:`mtre`, :func:`sample_starts`, :func:`capture_range` — evaluation after van de Kraats (thesis 5.5).
 
-See docs/drr.md for the conventions.
+See docs/drr.md for the conventions; its test objects (:func:`~glvol.phantoms.pelvis_ct`,
+:func:`~glvol.phantoms.pyramid_object`) are in :mod:`glvol.phantoms`.
 """
 from .attenuation import DEFAULT_SPECTRUM, AttenuationVolume, Spectrum, hu_to_mu, mu_water
 from .carm import CArm, carm_orientation
 from .mtre import Starts, capture_range, mtre, roi_centre, roi_points, sample_starts
-from .phantom import pelvis_ct, pyramid_object
 from .pose import Pose, rotation_matrix, sample_offsets
 from .reference import (DRR, cost, cost_gradient, distance, drr, log_convert, ncc, numeric_gradient,
                         ray_box_intervals, simulate_xray, trilinear)
@@ -21,5 +21,5 @@ __all__ = [
     "CArm", "carm_orientation", "Pose", "rotation_matrix", "sample_offsets", "AttenuationVolume", "Spectrum",
     "DEFAULT_SPECTRUM", "hu_to_mu", "mu_water", "DRR", "drr", "ray_box_intervals", "trilinear", "simulate_xray",
     "log_convert", "ncc", "distance", "cost", "numeric_gradient", "cost_gradient", "mtre", "roi_points",
-    "roi_centre", "sample_starts", "Starts", "capture_range", "pelvis_ct", "pyramid_object",
+    "roi_centre", "sample_starts", "Starts", "capture_range",
 ]

@@ -213,7 +213,7 @@ def fig_5_2_problem(n: int = 32, detector: int = 48):
     truth : Pose
         x = 0, the volume centred on the isocentre.
     """
-    from .phantom import pyramid_object
+    from ..phantoms import pyramid_object
     from .reference import simulate_xray
 
     volume = pyramid_object(n=n, half_size_mm=50.0, mu_max=0.02)

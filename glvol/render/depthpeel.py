@@ -59,10 +59,10 @@ from ..gl.context import GLContext
 from ..scene.camera import Camera
 from ..scene.scene import Scene
 from ..gl.uniforms import set_uniforms
-from .fraglist import RenderResult, SceneRenderer, bind_scene_resources, rasterize_leaves, segment_uniforms
 from .gpu_scene import GpuScene
 from .options import RenderOptions
 from .records import light_records, specialization
+from .scene_renderer import RenderResult, SceneRenderer, bind_scene_resources, rasterize_leaves, segment_uniforms
 
 #: Specialization keys of the fragment-list kernel that peeling does not use (no K cap).
 FRAGMENT_LIST_ONLY = ("MAX_FRAGMENTS", "EXACT_FRAGMENTS")
@@ -214,7 +214,7 @@ class DepthPeelingRenderer(SceneRenderer):
     backend : str, optional
         ``egl`` | ``osmesa`` | ``auto`` for the shared context.
 
-    ``render(camera)`` returns a :class:`~glvol.render.fraglist.RenderResult` whose image equals
+    ``render(camera)`` returns a :class:`~glvol.render.scene_renderer.RenderResult` whose image equals
     the fragment-list renderer's (``tests/test_depthpeel.py`` states the tolerance). Stats:
 
     =====================  ==========================================================

@@ -9,25 +9,27 @@ Pass order per frame:
    over a pixel list (a full frame is every pixel, in 8x8 tiles): sort,
    inside state, homogeneous segments, CSG, sampling, compositing.
 
-Both passes take their inputs as arguments and own only their buffers.
+Both passes take their inputs as arguments and own only their buffers. The renderer base and
+the leaf rasterization shared with the depth-peeling baseline are in :mod:`.scene_renderer`.
 """
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import FragmentOverflowError
 from ..gl import layout
-from ..gl.context import GL_DEPTH_CLAMP, GLContext, shared_context
-from ..gl.uniforms import mat4_uniform, set_uniforms
+from ..gl.context import GLContext
+from ..gl.uniforms import set_uniforms
 from ..scene.camera import Camera
 from ..scene.scene import Scene
 from .gpu_scene import GpuScene
 from .options import RenderOptions
-from .records import light_records, lighting_uniforms, specialization
+from .records import light_records, specialization
+from .scene_renderer import RenderResult, SceneRenderer, bind_scene_resources, rasterize_leaves, segment_uniforms
 
 FRAGMENT_NODE_BYTES = 16
 MAX_REBUILDS = 4
@@ -59,91 +61,6 @@ def pixels_from_image_coordinates(rows, cols, height: int) -> np.ndarray:
         order = np.argsort(tile_key(rows, cols, int(cols.max()) // layout.WORK_GROUPS["TILE_SIZE"] + 1), kind="stable")
         rows, cols = rows[order], cols[order]
     return cols.astype(np.uint32) | ((np.uint32(height - 1) - rows.astype(np.uint32)) << 16)
-
-
-def camera_uniforms(camera: Camera) -> dict:
-    world_from_view = np.linalg.inv(camera.view_from_world())[:3, :3]
-    return {
-        "cameraEye": tuple(camera.eye),
-        "cameraWorldFromView": tuple(world_from_view.T.reshape(-1)),  # column-major
-        "cameraViewport": (float(camera.width), float(camera.height)),
-        "cameraTanHalfFov": float(np.tan(np.radians(camera.fov_y) / 2)),
-        "cameraOrthoHalfHeight": float(camera.ortho_height / 2),
-    }
-
-
-def bind_scene_resources(gpu: GpuScene, lights, output) -> None:
-    """Bind what every segment-casting kernel reads: leaf and CSG records, lights, the volume
-    atlas (and the gradient atlas when precomputed), the TF table, and ``output`` as the RGBA image it writes."""
-    b = layout.BINDINGS
-    gpu.leaf_buffer.bind_to_storage_buffer(b["BINDING_LEAVES"])
-    gpu.csg_buffer.bind_to_storage_buffer(b["BINDING_CSG"])
-    lights.bind_to_uniform_block(b["BINDING_LIGHTS"])
-    gpu.atlas.texture.use(layout.UNITS["UNIT_VOLUME_ATLAS"])
-    gpu.tf_table.texture.use(layout.UNITS["UNIT_TRANSFER_TABLE"])
-    if gpu.gradient_atlas is not None:
-        gpu.gradient_atlas.texture.use(layout.UNITS["UNIT_GRADIENT_ATLAS"])
-    output.bind_to_image(layout.UNITS["IMAGE_UNIT_OUTPUT"], read=False, write=True)
-
-
-def segment_uniforms(camera: Camera, options: RenderOptions) -> dict:
-    """Uniforms of the camera and of the segment integration (glsl/lib/segment.glsl, lighting)."""
-    return {
-        **camera_uniforms(camera),
-        "stepFactor": float(options.step_factor),
-        "earlyTermination": float(options.early_termination),
-        "maxSegmentSamples": int(options.max_segment_samples),
-        **lighting_uniforms(options),
-    }
-
-
-def clip_planes(scene_bounds: np.ndarray, camera: Camera):
-    """Near/far for the rasterizer's projection; with depth clamping they only bound depth range."""
-    corners = np.array([[x, y, z] for x in scene_bounds[:, 0] for y in scene_bounds[:, 1] for z in scene_bounds[:, 2]])
-    far = float(np.max(np.linalg.norm(corners - camera.eye, axis=1))) * 2.0 + 1.0
-    return far * 1e-5, far
-
-
-def rasterize_leaves(glctx: GLContext, program, gpu: GpuScene, camera: Camera, fbo, uniforms: dict) -> None:
-    """Rasterize every leaf's world-space boundary once with ``program`` (thesis 3.2.1).
-
-    ``program`` is ``glsl/fraglist/build.vert`` with a fragment stage whose work is its side
-    effects (the fragment-list build, the depth-peeling passes). Depth test, culling,
-    multisampling and colour writes are off; depth clamping is on, so nothing in front of the
-    camera is lost to a near plane. Per leaf the uniforms worldFromObject,
-    normalWorldFromObject, leafIndex and flipWinding are set; ``uniforms`` are set once.
-    """
-    ctx = glctx.ctx
-    near, far = clip_planes(gpu.scene.bounds(), camera)
-    clip_from_world = camera.clip_from_view(near, far) @ camera.view_from_world()
-    fbo.use()
-    fbo.color_mask = (False, False, False, False)
-    ctx.viewport = (0, 0, camera.width, camera.height)
-    ctx.disable_direct(0x0B71)  # GL_DEPTH_TEST
-    ctx.disable_direct(0x0B44)  # GL_CULL_FACE
-    ctx.disable_direct(0x809D)  # GL_MULTISAMPLE
-    # Blending on (with colour writes masked): a driver may treat a triangle that covers
-    # a whole tile with an opaque, blend-free state as hiding everything drawn there
-    # before and drop those earlier triangles, although this fragment shader has side
-    # effects. Seen on Mesa 22.3 llvmpipe: the first frame lost whole 64x64 tiles.
-    ctx.enable_direct(0x0BE2)  # GL_BLEND
-    ctx.enable_direct(GL_DEPTH_CLAMP)
-    set_uniforms(program, {**camera_uniforms(camera), "clipFromWorld": mat4_uniform(clip_from_world), **uniforms})
-    # A fragment stage that ignores the normal lets the linker drop inNormal: skip its bytes.
-    attributes = ("3f 3f", "inPosition", "inNormal") if program.get("inNormal", None) is not None else ("3f 12x", "inPosition")
-    for i, leaf in enumerate(gpu.order):
-        buffers = gpu.boundary_buffers(i)
-        if buffers.triangle_count == 0:
-            continue  # e.g. a volume whose TF is transparent everywhere, with empty-space skipping
-        set_uniforms(program, {
-            "worldFromObject": mat4_uniform(leaf.world_from_object),
-            "normalWorldFromObject": mat4_uniform(np.linalg.inv(leaf.world_from_object).T),
-            "leafIndex": i,
-            "flipWinding": bool(np.linalg.det(leaf.world_from_object[:3, :3]) < 0),
-        })
-        vao = ctx.vertex_array(program, [(buffers.vbo, *attributes)], index_buffer=buffers.ibo, index_element_size=4)
-        vao.render()
-        vao.release()
 
 
 @dataclass
@@ -319,28 +236,6 @@ class RaycastPass:
         for obj in (self._stats, self._output, *(p for p, _ in self._pixels.values())):
             if obj is not None:
                 obj.release()
-
-
-@dataclass
-class RenderResult:
-    """An image and what it cost."""
-
-    image: np.ndarray  # (H, W, 4) float32 premultiplied RGBA, row 0 = top
-    stats: dict = field(default_factory=dict)
-    timings_ms: dict = field(default_factory=dict)
-    log: list = field(default_factory=list)
-
-
-class SceneRenderer:
-    """What every renderer of a scene holds: its GL context, options and the scene's GPU
-    resources (built once on construction, reused by every frame)."""
-
-    def __init__(self, scene: Scene, options: RenderOptions = None, glctx: GLContext = None, backend: str = None):
-        self.glctx = glctx or shared_context(backend)
-        self.options = options or RenderOptions()
-        self.scene = scene
-        self.glctx.make_current()
-        self.gpu = GpuScene.build(self.glctx, scene, self.options)
 
 
 class FragmentListRenderer(SceneRenderer):

@@ -1,7 +1,7 @@
-"""Small synthetic volumes for fast DRR and registration tests.
+"""Phantoms for the DRR and the registration: a pelvis CT in HU and the pyramid μ volume of Fig. 5.2.
 
 * :func:`pelvis_ct` — a pelvis-like CT in Hounsfield units (a
-  :class:`glvol.scene.Volume`, like :mod:`glvol.phantoms`), the thesis' test
+  :class:`glvol.scene.Volume`, like the other CT phantoms), the thesis' test
   object of 5.5, with three metal beads (the thesis localized beads on a
   dissected pelvis for its ground truth) and a bowel-gas pocket that break the
   left–right symmetry.
@@ -15,10 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .attenuation import AttenuationVolume
-from ._checks import finite_float, positive_int, vector
-
-__all__ = ["pelvis_ct", "pyramid_object", "PELVIS_HU"]
+from ..drr._checks import finite_float, positive_int, vector
+from ..drr.attenuation import AttenuationVolume
 
 #: HU of the pelvis phantom's tissues (before the seeded ±10 HU soft-tissue texture).
 PELVIS_HU = {"air": -1000, "fat": -100, "muscle": 40, "gas": -900, "cancellous": 300, "cortical": 1200,
