@@ -24,25 +24,9 @@ def _viewport_args(p):
 def _render_args(p):
     p.add_argument("-o", "--output", required=True, help="output image (.png or .exr)")
     _viewport_args(p)
-    p.add_argument("--step-factor", type=float, help="common step = factor x smallest active voxel edge")
     p.add_argument("--renderer", choices=["fraglist", "depthpeel"], default="fraglist",
                    help="single-pass fragment lists (default) or the depth-peeling baseline")
-    p.add_argument("--max-layers", type=int,
-                   help="fraglist: K, fragments kept per pixel; depthpeel: layers peeled at most (default 64)")
-    p.add_argument("--exact-fragments", action="store_true", help="no K cap (slow reference)")
-    p.add_argument("--empty-space-skipping", action=argparse.BooleanOptionalAction, default=None,
-                   help="skip bricks the transfer functions make transparent (thesis 3.2.4; the demo's default)")
-    p.add_argument("--brick-size", type=int, help="voxels per brick edge for --empty-space-skipping (default 8)")
-    p.add_argument("--early-termination", type=float, help="opacity at which rays stop (1 = never)")
-    p.add_argument("--mode", choices=["composite", "mip"], help="compositing mode")
-    p.add_argument("--lighting", choices=["phong", "l1", "l2"],
-                   help="volume lighting: phong (local), l1 (shadow rays, thesis Eq. 3.5), l2 (l1 + single scattering, Eq. 3.4)")
-    p.add_argument("--shadow-step-factor", type=float, help="shadow-ray step = factor x voxel edge (l1, l2; default 1)")
-    p.add_argument("--shadow-length", type=float, help="longest shadow ray in mm (l1, l2; default unbounded)")
-    p.add_argument("--scatter-g", type=float, help="Henyey-Greenstein g in [-1, 1] (l2; default 0.3)")
-    p.add_argument("--gradients", choices=["central", "precomputed"],
-                   help="shading gradients: central differences per sample (default) or a precomputed gradient "
-                        "texture (3x the volume atlas's memory, faster)")
+    _render_option_args(p)
     p.add_argument("--repeat", type=int, default=1, help="render N times and report the median frame time")
     p.add_argument("--print-shader", action="store_true", help="write the final ray-kernel GLSL to stdout")
     p.add_argument("--bits", type=int, choices=[8, 16], default=8, help="PNG bits per channel")
@@ -55,6 +39,33 @@ def _render_args(p):
     p.add_argument("--feature-buffer", metavar="PATH", help="adaptive: also write the feature buffer image")
     _adaptive_args(p)
     _backend_arg(p)
+
+
+def _render_option_args(p):
+    """A flag per RenderOptions field declared ``command_line`` (glvol.render.options.OPTIONS), and
+    ``--max-layers``, the per-pixel cap of either renderer."""
+    from glvol.render.options import OPTIONS
+
+    group = p.add_argument_group("render options", "RenderOptions fields, over the scene file's [render] table "
+                                                   "(or the demo's options); the defaults are RenderOptions'")
+    k, layers = OPTIONS["max_fragments"], OPTIONS["max_layers"]
+    group.add_argument("--max-layers", type=int,
+                       help=f"fraglist: K = max_fragments, fragments kept per pixel ({k.valid_values()}, default "
+                            f"{k.default}); depthpeel: max_layers, layers peeled at most ({layers.valid_values()}, "
+                            f"default {layers.default})")
+    for spec in OPTIONS.values():
+        if not spec.command_line:
+            continue
+        numeric = spec.kind in (int, float)
+        help_text = f"{spec.help} (default {spec.default}{f'; {spec.valid_values()}' if numeric else ''})"
+        help_text = help_text.replace("%", "%%")  # argparse formats help with %
+        flag = "--" + spec.name.replace("_", "-")
+        if spec.kind is bool:
+            group.add_argument(flag, action=argparse.BooleanOptionalAction, default=None, help=help_text)
+        elif spec.choices is not None:
+            group.add_argument(flag, choices=spec.choices, help=help_text)
+        else:
+            group.add_argument(flag, type=spec.kind, help=help_text)
 
 
 def _adaptive_args(p):
@@ -90,32 +101,23 @@ def _with_viewport(camera, args):
     return camera
 
 
-def _scene_file_camera(sf, args):
-    """The scene file's camera (or the default one) at the file's ``[render]`` viewport, unless
-    ``--width`` / ``--height`` override it (applied later by :func:`_with_viewport`)."""
-    camera = sf.camera or sf.scene.default_camera()
-    if ("width" in sf.render or "height" in sf.render) and not (args.width or args.height):
-        camera = camera.with_viewport(sf.render.get("width", camera.width), sf.render.get("height", camera.height))
-    return camera
+def _option_changes(args) -> dict:
+    """The RenderOptions fields the command line sets (:func:`_render_option_args`; flags not given are left out)."""
+    from glvol.render.options import OPTIONS
+
+    changes = {name: getattr(args, name) for name, spec in OPTIONS.items()
+               if spec.command_line and getattr(args, name, None) is not None}
+    if getattr(args, "max_layers", None) is not None:
+        peel = getattr(args, "renderer", "fraglist") == "depthpeel"
+        changes["max_layers" if peel else "max_fragments"] = args.max_layers
+    return changes
 
 
 def _options_from(args, base: dict):
+    """RenderOptions from ``base`` (field values, e.g. the demo's) with the command line's changes over them."""
     import glvol
 
-    changes = dict(base)
-    layers = "max_layers" if getattr(args, "renderer", "fraglist") == "depthpeel" else "max_fragments"
-    for key, attr in (("step_factor", "step_factor"), (layers, "max_layers"),
-                      ("early_termination", "early_termination"), ("mode", "mode"), ("brick_size", "brick_size"),
-                      ("lighting", "lighting"), ("shadow_step_factor", "shadow_step_factor"),
-                      ("shadow_length", "shadow_length"), ("scatter_g", "scatter_g"), ("gradients", "gradients")):
-        v = getattr(args, attr, None)
-        if v is not None:
-            changes[key] = v
-    if getattr(args, "exact_fragments", False):
-        changes["exact_fragments"] = True
-    if getattr(args, "empty_space_skipping", None) is not None:
-        changes["empty_space_skipping"] = args.empty_space_skipping
-    return glvol.RenderOptions().with_(**changes)
+    return glvol.RenderOptions().with_(**{**base, **_option_changes(args)})
 
 
 def _render_and_write(scene, camera, options, args):
@@ -124,7 +126,6 @@ def _render_and_write(scene, camera, options, args):
 
     check_image_path(args.output)  # before a long render, not after
 
-    camera = _with_viewport(camera, args)
     if args.rays is not None or args.threshold is not None:
         return _render_adaptive_and_write(scene, camera, options, args)
     peel = getattr(args, "renderer", "fraglist") == "depthpeel"
@@ -195,9 +196,8 @@ def _render_adaptive_and_write(scene, camera, options, args):
 def cmd_render(args):
     import glvol
 
-    sf = glvol.load_scene(args.scene)
-    render_opts = {k: v for k, v in sf.render.items() if k not in ("width", "height")}
-    _render_and_write(sf.scene, _scene_file_camera(sf, args), _options_from(args, render_opts), args)
+    setup = glvol.load_scene(args.scene).render_setup(args.width, args.height, **_option_changes(args))
+    _render_and_write(setup.scene, setup.camera, setup.options, args)
 
 
 def cmd_orbit(args):
@@ -209,17 +209,15 @@ def cmd_orbit(args):
         raise GlvolError("orbit: give a scene file or --demo (one of them)")
     if args.demo:
         demo = glvol.demo_scene()
-        scene, camera, base = demo.scene, demo.camera, demo.render_options
+        scene, camera, options = demo.scene, _with_viewport(demo.camera, args), _options_from(args, demo.render_options)
     else:
-        sf = glvol.load_scene(args.scene)
-        scene, camera = sf.scene, _scene_file_camera(sf, args)
-        base = {k: v for k, v in sf.render.items() if k not in ("width", "height")}
-    camera = _with_viewport(camera, args)
+        scene_file = glvol.load_scene(args.scene)
+        scene, camera, options = scene_file.render_setup(args.width, args.height, **_option_changes(args))
     if not (args.every >= 0 and args.still >= 0):
         raise GlvolError(f"--every and --still must be >= 0, got {args.every} and {args.still}")
     out_dir = Path(args.output) if args.output else None
     cameras = glvol.orbit(camera, args.frames, args.step)
-    renderer = glvol.FragmentListRenderer(scene, _options_from(args, base), backend=args.backend)
+    renderer = glvol.FragmentListRenderer(scene, options, backend=args.backend)
     scheduler = glvol.frame_scheduler(renderer, args.target_ms, args.schedule, **_sampler_options(args))
     records = []
     try:
@@ -252,19 +250,39 @@ def cmd_demo(args):
     scene = glvol.demo_scene()
     for line in scene.notes:
         print(f"glvol: demo: {line}", file=sys.stderr)
-    _render_and_write(scene.scene, scene.camera, _options_from(args, scene.render_options), args)
+    _render_and_write(scene.scene, _with_viewport(scene.camera, args), _options_from(args, scene.render_options), args)
 
 
-def cmd_info(args):
-    import glvol
-
-    info = glvol.device_info(args.backend)
-    if args.json:
+def _print_fields(info: dict, as_json: bool) -> None:
+    if as_json:
         print(json.dumps(info, indent=2))
         return
     width = max(len(k) for k in info)
     for k, v in info.items():
         print(f"{k:<{width}}  {v}")
+
+
+def cmd_info(args):
+    import glvol
+
+    if args.file is not None:
+        from glvol import io
+
+        _print_fields(io.describe_volume(io.load_volume(args.file, series=args.series),
+                                         io.format_of(args.file).name), args.json)
+        return
+    _print_fields(glvol.device_info(args.backend), args.json)
+
+
+def cmd_convert(args):
+    from glvol import io
+
+    io.check_output_path(args.output, io.write_suffixes())
+    volume = io.load_volume(args.input, spacing=args.spacing, series=args.series)
+    io.save_volume(volume, args.output)
+    _print_fields(io.describe_volume(volume, f"{io.format_of(args.input).name} -> {io.format_of(args.output).name}"),
+                  args.json)
+    print(f"glvol: wrote {args.output}", file=sys.stderr)
 
 
 def cmd_bench(args):
@@ -308,11 +326,13 @@ def cmd_register(args):
     import glvol
     from glvol.drr import CArm, Pose
     from glvol.errors import SceneError
-    from glvol.registration.io import load_ct, load_xray
+    from glvol.io import check_output_path, load_volume
+    from glvol.registration.io import load_xray
 
     if len(args.xray) != len(args.carm):
         raise SceneError(f"register: give one --carm per --xray, got {len(args.xray)} X-rays and {len(args.carm)} C-arms")
-    ct = load_ct(args.ct, spacing=args.ct_spacing)
+    check_output_path(args.output)  # before the work, not after it
+    ct = load_volume(args.ct, spacing=args.ct_spacing, series=args.ct_series)
     carms = [CArm.from_json(c) for c in args.carm]
     xrays = [load_xray(x, shape=c.shape if args.resample else None) for x, c in zip(args.xray, carms)]
     init = Pose.from_json(args.init)
@@ -361,10 +381,23 @@ def build_parser() -> argparse.ArgumentParser:
     _backend_arg(p)
     p.set_defaults(func=cmd_orbit)
 
-    p = sub.add_parser("info", help="OpenGL vendor, renderer, version and the limits glvol relies on")
+    p = sub.add_parser("info", help="OpenGL vendor, renderer, version and the limits glvol relies on; "
+                                    "with FILE: shape, spacing, orientation and value range of a volume file")
+    p.add_argument("file", nargs="?", help="a volume file or DICOM folder to describe instead")
+    p.add_argument("--series", metavar="UID", help="SeriesInstanceUID, for a DICOM folder with several series")
     p.add_argument("--json", action="store_true")
     _backend_arg(p)
     p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("convert", help="convert a volume between formats (NIfTI, NRRD, MetaImage, DICOM folder, "
+                                       "NumPy, ...), keeping its affine; prints what it wrote")
+    p.add_argument("input", help="volume file or DICOM folder")
+    p.add_argument("output", help="output volume: .nii, .nii.gz, .nrrd, .mha or .npz")
+    p.add_argument("--spacing", type=float, nargs=3, metavar=("DX", "DY", "DZ"),
+                   help="voxel size in mm of an input without geometry (.npy)")
+    p.add_argument("--series", metavar="UID", help="SeriesInstanceUID, for a DICOM folder with several series")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_convert)
 
     p = sub.add_parser("bench", help="benchmarks (run without NAME to list them)")
     p.add_argument("name", nargs="?")
@@ -386,8 +419,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_ad)
 
     p = sub.add_parser("register", help="2D/3D registration of a CT to X-rays (L-BFGS on image pyramids)")
-    p.add_argument("--ct", required=True, help="CT in HU: .nii, .nii.gz, .nrrd or .npy")
-    p.add_argument("--ct-spacing", type=float, nargs=3, metavar=("DX", "DY", "DZ"), help="voxel size in mm of a .npy CT")
+    p.add_argument("--ct", required=True, help="CT in HU: any volume file glvol reads (glvol info FILE), or a DICOM folder")
+    p.add_argument("--ct-spacing", type=float, nargs=3, metavar=("DX", "DY", "DZ"),
+                   help="voxel size in mm of a CT file without geometry (.npy)")
+    p.add_argument("--ct-series", metavar="UID", help="SeriesInstanceUID, for a DICOM folder with several series")
     p.add_argument("--xray", action="append", required=True, help="X-ray image (.exr, .png, .dcm); repeat per view")
     p.add_argument("--carm", action="append", required=True, help="C-arm JSON (glvol.carm/1) of the matching --xray")
     p.add_argument("--init", required=True, help="initial pose JSON (glvol.pose/1)")

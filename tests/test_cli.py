@@ -182,15 +182,65 @@ def test_orbit_holds_a_loose_frame_time_and_writes_frames_and_a_report(glctx, tm
     assert "scene file or --demo" in error_line(capsys.readouterr().err)
 
 
-def test_orbit_takes_the_viewport_of_the_scene_file(glctx, tmp_path, capsys):
-    # Without a [camera] the orbit turns the default camera, at the [render] viewport unless
-    # --width/--height say otherwise (the default camera's own is 512 x 512).
+def csg_cut_without_camera(tmp_path) -> pathlib.Path:
+    """examples/csg_cut.toml without its [camera], with a [render] viewport of 24 x 16."""
     text = pathlib.Path(CSG_CUT).read_text()
     start, end = text.index("[camera]"), text.index("[render]")
     small = tmp_path / "small.toml"
     small.write_text(text[:start] + text[end:].replace("[render]\n", "[render]\nwidth = 24\nheight = 16\n", 1))
+    return small
+
+
+def test_orbit_takes_the_viewport_of_the_scene_file(glctx, tmp_path, capsys):
+    # Without a [camera] the orbit turns the default camera, at the [render] viewport unless
+    # --width/--height say otherwise (the default camera's own is 512 x 512).
+    small = csg_cut_without_camera(tmp_path)
     assert main(["orbit", str(small), "--target-ms", "2000", "--frames", "1"]) == 0
     assert "orbit 1 frames at 24x16" in capsys.readouterr().err
+
+
+def test_render_and_orbit_resolve_a_scene_file_alike(glctx, tmp_path, monkeypatch, capsys):
+    # Both commands take scene, camera and options from SceneFile.render_setup (the orbit's
+    # viewport bug came from two copies of this resolution in the CLI drifting apart).
+    from glvol.scene.io import SceneFile
+
+    setups, resolve = [], SceneFile.render_setup
+
+    def recording_render_setup(self, *args, **kwargs):
+        setups.append(resolve(self, *args, **kwargs))
+        return setups[-1]
+
+    monkeypatch.setattr(SceneFile, "render_setup", recording_render_setup)
+    small = csg_cut_without_camera(tmp_path)
+    assert main(["render", str(small), "-o", str(tmp_path / "out.png"), "--width", "20"]) == 0
+    assert main(["orbit", str(small), "--target-ms", "2000", "--frames", "1", "--width", "20"]) == 0
+    (_, render_camera, render_options), (_, orbit_camera, orbit_options) = setups
+    assert (render_camera.width, render_camera.height) == (orbit_camera.width, orbit_camera.height) == (20, 16)
+    assert np.allclose(render_camera.eye, orbit_camera.eye) and render_options == orbit_options
+    err = capsys.readouterr().err
+    assert "glvol: 20x16 frame" in err and "orbit 1 frames at 20x16" in err
+
+
+def test_every_command_line_render_option_has_a_flag_that_reaches_the_options():
+    from cli.main import _options_from, build_parser
+    from glvol.render.options import OPTIONS
+
+    argv, expected = ["demo", "-o", "x.png"], {}
+    for name, spec in OPTIONS.items():
+        if not spec.command_line:
+            continue
+        flag = "--" + name.replace("_", "-")
+        if spec.kind is bool:
+            argv.append(flag)
+            expected[name] = not spec.default
+        else:  # a valid value other than the default
+            value = spec.choices[-1] if spec.choices else (spec.hi if spec.hi is not None and not spec.hi_open
+                                                           else spec.lo + 2)
+            argv += [flag, str(value)]
+            expected[name] = value
+    options = _options_from(build_parser().parse_args(argv), {})
+    assert {name: getattr(options, name) for name in expected} == expected
+    assert all(getattr(options, name) != OPTIONS[name].default for name in expected)
 
 
 # ---- error paths -------------------------------------------------------------------

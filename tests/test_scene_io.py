@@ -4,6 +4,7 @@ from __future__ import annotations
 import importlib
 import os
 import pathlib
+import re
 import textwrap
 import tomllib
 
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 
 from glvol.errors import MeshError, SceneError
+from glvol.render.options import OPTIONS, RenderOptions
 from glvol.scene import CSGNode, Leaf, Mesh, Phong, Scene
 from glvol.scene.io import SceneFile, load_scene, load_scene_text
 from glvol.scene.transform import euler_xyz, scaling, transform_points, translation
@@ -29,6 +31,9 @@ def data_dir(tmp_path):
     bad = np.ones((3, 3, 3), np.float32)
     bad[1, 1, 1] = np.nan
     np.save(tmp_path / "nan.npy", bad)
+    import nibabel
+
+    nibabel.save(nibabel.Nifti1Image(np.zeros((4, 4, 4), np.int16), np.eye(4)), str(tmp_path / "ct.nii.gz"))
     import trimesh
 
     trimesh.creation.icosphere(subdivisions=1, radius=5.0).export(tmp_path / "ball.stl")
@@ -40,6 +45,18 @@ def data_dir(tmp_path):
 
 def load(text, tmp_path, name="scene.toml"):
     return load_scene_text(textwrap.dedent(text), path=str(tmp_path / name))
+
+
+#: The least a scene needs: one volume object.
+MINIMAL_OBJECTS = """
+[volumes.v]
+path = "mr.npy"
+[transfer_functions.t]
+preset = "mip_ramp"
+[objects.o]
+volume = "v"
+transfer_function = "t"
+"""
 
 
 FULL = """
@@ -293,15 +310,7 @@ def test_full_file_round_trips(data_dir):
 
 
 def test_defaults_and_minimal_file(data_dir):
-    f = load("""
-        [volumes.v]
-        path = "mr.npy"
-        [transfer_functions.t]
-        preset = "mip_ramp"
-        [objects.o]
-        volume = "v"
-        transfer_function = "t"
-    """, data_dir, name="tiny.toml")
+    f = load(MINIMAL_OBJECTS, data_dir, name="tiny.toml")
     assert f.camera is None and f.render == {}
     assert f.scene.name == "tiny"
     assert [l.kind for l in f.scene.lights] == ["headlight"]
@@ -310,15 +319,7 @@ def test_defaults_and_minimal_file(data_dir):
     assert f.scene.leaves()[0].volume.spacing == (1.0, 1.0, 1.0)
     cam = f.resolved_camera()  # no [camera]: the default camera at 512 x 512
     assert (cam.width, cam.height) == (512, 512)
-    g = load_scene_text("[render]\nwidth = 64\nheight = 32\n" + textwrap.dedent('''
-        [volumes.v]
-        path = "mr.npy"
-        [transfer_functions.t]
-        preset = "mip_ramp"
-        [objects.o]
-        volume = "v"
-        transfer_function = "t"
-    '''), path=str(data_dir / "s.toml"))
+    g = load_scene_text("[render]\nwidth = 64\nheight = 32\n" + MINIMAL_OBJECTS, path=str(data_dir / "s.toml"))
     assert g.camera is None and (g.resolved_camera().width, g.resolved_camera().height) == (64, 32)
 
 
@@ -334,14 +335,7 @@ def test_no_lights_and_render_size_feeds_camera(data_dir):
         target = [0, 0, 0]
         projection = "orthographic"
         ortho_height = 20
-        [volumes.v]
-        path = "mr.npy"
-        [transfer_functions.t]
-        preset = "mip_ramp"
-        [objects.o]
-        volume = "v"
-        transfer_function = "t"
-    """, data_dir)
+    """ + MINIMAL_OBJECTS, data_dir)
     assert f.scene.lights == []
     assert (f.camera.width, f.camera.height) == (100, 50)
     assert f.camera.projection == "orthographic" and f.camera.ortho_height == 20
@@ -448,7 +442,7 @@ CASES = {
     "transform-key": (BASE + OBJ + "transform = { translate = [0, 0, 0], shear = 1 }", ["objects.ct.transform.shear: unknown key", "matrix, rotate, scale, translate"]),
     "surface-key": (BASE + OBJ + "[materials.x.surface]\nglossy = 1", ["materials.x.surface.glossy: unknown key"]),
     "shading-key": (BASE + OBJ + "shading = { shine = 3 }", ["objects.ct.shading.shine: unknown key", "did you mean 'shininess'"]),
-    "volume-key": (BASE + OBJ + "[volumes.b]\npath = 'ct.npy'\ncolor = 1", ["volumes.b.color: unknown key", "dataset, path, phantom, spacing"]),
+    "volume-key": (BASE + OBJ + "[volumes.b]\npath = 'ct.npy'\ncolor = 1", ["volumes.b.color: unknown key", "dataset, path, phantom, series, spacing"]),
     "mesh-key": (BASE + OBJ + "[meshes.b]\npth = 'ball.stl'", ["meshes.b.pth: unknown key", "did you mean 'path'"]),
     "primitive-key": (BASE + OBJ + "[meshes.b]\nprimitive = 'box'\nlo = [0,0,0]\nhi = [1,1,1]\nradius = 1", ["meshes.b.radius: unknown key for primitive = \"box\"", "hi, lo, primitive"]),
     "primitive-missing": (BASE + OBJ + "[meshes.b]\nprimitive = 'torus'\nmajor_radius = 2", ["meshes.b: missing required key 'minor_radius' for primitive = \"torus\""]),
@@ -509,8 +503,12 @@ CASES = {
     # files
     "volume-missing-file": (BASE.replace("ct.npy", "data/missing.npy") + OBJ, ["volumes.ct.path: volume file not found:", "missing.npy", "relative to the scene file's folder"]),
     "mesh-missing-file": (BASE + OBJ + "boundary = 'b'\n[meshes.b]\npath = 'nope.stl'", ["meshes.b.path: mesh file not found"]),
-    "volume-suffix": (BASE.replace("ct.npy", "ball.stl") + OBJ, ["volumes.ct.path: unsupported volume file type \"ball.stl\"; expected .npy, .npz, .nii, .nii.gz"]),
-    "volume-dir": (BASE.replace("ct.npy", ".") + OBJ, ["volumes.ct.path: expected a volume file, found a directory"]),
+    "volume-suffix": (BASE.replace("ct.npy", "ball.stl") + OBJ, ["volumes.ct.path: unsupported volume file type \"ball.stl\"; expected .nii, .nii.gz, .nrrd, .nhdr, .mha, .mhd, .npy, .npz, .inr, .inr.gz, .inv3"]),
+    "volume-dir": (BASE.replace("ct.npy", ".") + OBJ, ["volumes.ct: ", "no DICOM image files in this folder"]),  # a folder is read as a DICOM series
+    "spacing-nifti": (BASE.replace('path = "ct.npy"', 'path = "ct.nii.gz"\nspacing = 1') + OBJ,
+                      ["volumes.ct.spacing: this file type carries its own geometry (its affine); remove spacing"]),
+    "series-file": (BASE.replace('path = "ct.npy"', 'path = "ct.npy"\nseries = "1.2.3"') + OBJ,
+                    ["volumes.ct.series: chooses a series of a DICOM folder; path is a file"]),
     "two-sources": (BASE.replace('path = "ct.npy"', 'path = "ct.npy"\nphantom = "chest_ct"') + OBJ, ["volumes.ct: needs exactly one of path, dataset, phantom; found path and phantom"]),
     "no-source": (BASE + OBJ + "[meshes.b]\nrepair = true", ["meshes.b: needs exactly one of path, primitive, dataset, phantom; found none"]),
     "spacing-dataset": (BASE + OBJ + "[volumes.d]\ndataset = 'chest_ct'\nspacing = 1", ["volumes.d.spacing: applies only to path volumes"]),
@@ -588,9 +586,9 @@ def test_model_errors_keep_class_and_message(data_dir):
         load(BASE.replace("ct.npy", "flat.npy") + OBJ, data_dir)
     with pytest.raises(SceneError, match=r"scene\.toml: volumes\.ct: volume 'ct': 1 NaN/Inf voxels"):
         load(BASE.replace("ct.npy", "nan.npy") + OBJ, data_dir)
-    # A corrupt file: whatever numpy raises becomes a SceneError with the key path.
+    # A corrupt file: the reader's one-line error, prefixed with the key path.
     (data_dir / "junk.npy").write_bytes(b"not a numpy file")
-    with pytest.raises(SceneError, match=r"scene\.toml: volumes\.ct: loading .*junk\.npy failed: ValueError"):
+    with pytest.raises(SceneError, match=r"scene\.toml: volumes\.ct: .*junk\.npy: not a readable NumPy file"):
         load(BASE.replace("ct.npy", "junk.npy") + OBJ, data_dir)
 
 
@@ -706,3 +704,73 @@ def test_docstring_example_loads(tmp_path, monkeypatch):
     leaves = {l.name: l for l in f.scene.leaves()}
     assert leaves["bones"].volume is leaves["skin"].volume
     assert f.camera.width == 800 and f.render["mode"] == "composite"
+
+
+def test_docstring_example_shows_every_render_key():
+    """Every key the [render] reader accepts appears in the module docstring's example."""
+    import glvol.scene.io as sio
+
+    block = sio.__doc__.split("\n    [render]", 1)[1].split("\n    [[lights]]", 1)[0]
+    missing = [k for k in sio.RENDER_KEYS if not re.search(rf"^\s*#?\s*{k} = ", block, flags=re.M)]
+    assert missing == []
+
+
+# ---- SceneFile.render_setup: what glvol render and glvol orbit render -----------------
+
+SETUP_SCENE = '[render]\nwidth = 100\nheight = 50\nmode = "mip"\nstep_factor = 0.5\n' + MINIMAL_OBJECTS
+
+
+def test_render_setup_takes_the_file_then_the_overrides(data_dir):
+    f = load(SETUP_SCENE, data_dir)
+    scene, camera, options = f.render_setup()
+    assert scene is f.scene and (camera.width, camera.height) == (100, 50)
+    assert np.allclose(camera.eye, f.resolved_camera().eye)  # no [camera]: the default one
+    assert (options.mode, options.step_factor, options.max_fragments) == ("mip", 0.5, 64)
+    # Each viewport side on its own over the file's; options over the file's [render].
+    assert (f.render_setup(width=64).camera.width, f.render_setup(width=64).camera.height) == (64, 50)
+    assert (f.render_setup(64, 32).camera.width, f.render_setup(64, 32).camera.height) == (64, 32)
+    changed = f.render_setup(step_factor=2.0, lighting="l1").options
+    assert (changed.mode, changed.step_factor, changed.lighting) == ("mip", 2.0, "l1")
+    with pytest.raises(SceneError, match="unknown render options"):
+        f.render_setup(steps=3)
+    with pytest.raises(SceneError, match="camera viewport must be 1..16384"):
+        f.render_setup(width=0)
+
+
+def test_render_setup_keeps_the_file_camera(data_dir):
+    f = load("[camera]\neye = [0, 0, 10]\ntarget = [0, 0, 0]\nwidth = 40\nheight = 30\n" + MINIMAL_OBJECTS, data_dir)
+    camera = f.render_setup(height=20).camera
+    assert np.allclose(camera.eye, [0, 0, 10]) and (camera.width, camera.height) == (40, 20)
+
+
+def _render_table_values(spec):
+    """Values around the declared range or choices of a [render] option, valid and not."""
+    if spec.choices is not None:
+        return [*spec.choices, "nope", 1]
+    if spec.kind is bool:
+        return [True, False, 1, "yes"]
+    values = ([] if spec.default is None else [spec.default]) + ["1", True]
+    for bound in (spec.lo, spec.hi):
+        if bound is not None:
+            step = 1 if spec.kind is int else 1e-3
+            values += [bound - step, bound, bound + step]
+    return values + ([1.5] if spec.kind is int else [])
+
+
+@pytest.mark.parametrize("name", [name for name, spec in OPTIONS.items() if spec.scene_file])
+def test_render_table_accepts_what_render_options_accept(name, data_dir):
+    for value in _render_table_values(OPTIONS[name]):
+        try:
+            RenderOptions(**{name: value})
+            options_ok = True
+        except SceneError:
+            options_ok = False
+        toml_value = f'"{value}"' if isinstance(value, str) else str(value).lower()
+        try:
+            loaded = load(f"[render]\n{name} = {toml_value}\n" + MINIMAL_OBJECTS, data_dir)
+            file_ok = True
+        except SceneError:
+            file_ok = False
+        assert file_ok == options_ok, f"[render] {name} = {toml_value}: scene file {file_ok}, RenderOptions {options_ok}"
+        if file_ok:
+            assert loaded.render[name] == value

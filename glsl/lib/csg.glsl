@@ -1,14 +1,16 @@
 // Inside state of every leaf and CSG evaluation for the current segment (thesis 3.2.3, Fig. 3.5).
 //
-// Reads defines: NUM_LEAVES, HAS_CSG (0 | 1), NUM_CSG_NODES (with HAS_CSG), BINDING_CSG.
+// Reads defines: NUM_LEAVES, HAS_CSG (0 | 1), NUM_CSG_NODES (with HAS_CSG), BINDING_CSG,
+//   CSG_OP_UNION, CSG_OP_INTERSECTION, CSG_OP_DIFFERENCE (glvol.gl.layout.CSG_OP_CODES).
 //
 // insideCount[i] > 0 while the segment lies inside leaf i's boundary. The ray kernel starts it
 // at (#back - #front) over the pixel's whole fragment list, which is the inside state at t = 0
 // for closed meshes, so a camera inside an object needs no special case.
 //
-// CSG records (glvol/render/records.py): nodes in post-order (children before parents),
-//   csgNodes[n] = (op, first child entry, child count, parent node or -1); op 0 union,
-//   1 intersection, 2 difference (first child and none of the others).
+// CSG records (glvol/render/records.py; CsgNode is glvol.gl.layout.CSG_NODE, checked by
+// tests/test_records.py): nodes in post-order (children before parents), each with its op
+// (difference: the first child and none of the others), its children csgChildren[firstChild ..
+// firstChild + childCount - 1] and its parent node (-1: a top-level item).
 //   csgChildren[e] >= 0 is a leaf index, < 0 the node -1 - e.
 #ifndef GLVOL_CSG_GLSL
 #define GLVOL_CSG_GLSL
@@ -24,8 +26,15 @@ int insideCount[NUM_LEAVES];
 bool leafInside(int leaf) { return insideCount[leaf] > 0; }
 
 #if HAS_CSG
+struct CsgNode {
+    int op;
+    int firstChild;
+    int childCount;
+    int parent;
+};
+
 layout(std430, binding = BINDING_CSG) readonly buffer CsgRecords {
-    ivec4 csgNodes[NUM_CSG_NODES];
+    CsgNode csgNodes[NUM_CSG_NODES];
     int csgChildren[];
 };
 
@@ -34,19 +43,21 @@ bool csgActive[NUM_CSG_NODES];  // ... and so do all its ancestors
 
 void evaluateCsg() {
     for (int n = 0; n < NUM_CSG_NODES; ++n) {
-        ivec4 node = csgNodes[n];
+        CsgNode node = csgNodes[n];
         bool anyChild = false, allChildren = true, first = false, others = false;
-        for (int c = 0; c < node.z; ++c) {
-            int entry = csgChildren[node.y + c];
+        for (int c = 0; c < node.childCount; ++c) {
+            int entry = csgChildren[node.firstChild + c];
             bool v = entry >= 0 ? leafInside(entry) : csgValue[-1 - entry];
             anyChild = anyChild || v;
             allChildren = allChildren && v;
             if (c == 0) first = v; else others = others || v;
         }
-        csgValue[n] = node.x == 0 ? anyChild : (node.x == 1 ? allChildren : (first && !others));
+        if (node.op == CSG_OP_UNION) csgValue[n] = anyChild;
+        else if (node.op == CSG_OP_INTERSECTION) csgValue[n] = allChildren;
+        else csgValue[n] = first && !others;  // CSG_OP_DIFFERENCE
     }
     for (int n = NUM_CSG_NODES - 1; n >= 0; --n) {
-        int parent = csgNodes[n].w;
+        int parent = csgNodes[n].parent;
         csgActive[n] = csgValue[n] && (parent < 0 || csgActive[parent]);
     }
 }

@@ -5,7 +5,7 @@
 // receive shadows under both (lightSurface).
 //
 // Reads defines: NUM_LEAVES, NUM_VOLUMES, NUM_LIGHTS (> 0), HAS_MATERIALS, HAS_VOLUME_SHADING,
-//   HAS_SCATTERING (0 | 1, default 0), GRADIENT_EPSILON.
+//   HAS_SCATTERING (0 | 1, default 0), GRADIENT_EPSILON; LEAF_EMISSION_ONLY (glvol.gl.layout).
 // Uniforms: shadowStepFactor (shadow-ray step in units of each volume's smallest voxel edge),
 //   shadowLength (mm, longest shadow ray; 3e38 = unbounded), maxShadowSamples (per leaf
 //   and shadow ray, a guard as maxSegmentSamples),
@@ -48,7 +48,6 @@
 #error lib/lighting.glsl needs NUM_LIGHTS >= 1
 #endif
 
-const int LEAF_EMISSION_ONLY = 8;
 // Optical depth past which a shadow ray stops marching (T < 1e-5).
 const float SHADOW_TAU_MAX = 11.5;
 // A point light closer than this (mm) to the sample: zero-length shadow ray, T = 1.

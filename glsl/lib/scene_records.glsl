@@ -1,8 +1,10 @@
 // Per-leaf and per-light records uploaded once per scene (thesis 3.2, Fig. 3.1).
 //
-// Reads defines: BINDING_LEAVES, BINDING_LIGHTS, NUM_LEAVES, NUM_LIGHTS.
+// Reads defines: BINDING_LEAVES, BINDING_LIGHTS, NUM_LEAVES, NUM_LIGHTS; the LEAF_* flags
+//   (glvol.gl.layout.LEAF_FLAGS).
 //
-// LeafRecord, std430 (written by glvol/render/records.py, keep in sync):
+// LeafRecord, std430: glvol.gl.layout.LEAF_RECORD, packed by glvol/render/records.py
+// (tests/test_records.py checks that the two layouts agree):
 //   atlasFromWorld   mat4  world mm -> normalized volume-atlas texture coordinate
 //   gradientToWorld  mat4  upper 3x3: transpose of the linear part of voxel_from_world
 //   tfMap            vec4  u = clamp(w * x + y, 0, 1) maps the normalized voxel value w to
@@ -19,20 +21,17 @@
 //   (material leaves: atlasFromWorld = object_from_world and atlasVoxelLo/Hi the bounding box
 //    of the boundary mesh in the object frame, atlasTexel.xyz = 0: the box shadow rays test,
 //    lib/lighting.glsl)
-//   info             ivec4 x: flags (LEAF_*, and LEAF_EMISSION_ONLY = 8 in lib/lighting.glsl),
+//   info             ivec4 x: flags (LEAF_VOLUME_SHADING, LEAF_SURFACE, LEAF_VOLUME, LEAF_EMISSION_ONLY),
 //                          y: parent CSG node (-1: top level),
 //                          z: root CSG node of its top-level item (-1: the leaf is the item)
-// LightRecord (uniform block, std140): vec4 position (w = 1) or direction it shines along (w = 0); vec4 colour * intensity.
+// LightRecord, std140 uniform block (glvol.gl.layout.LIGHT_RECORD): vec4 position (w = 1) or
+//   direction it shines along (w = 0); vec4 colour * intensity.
 #ifndef GLVOL_SCENE_RECORDS_GLSL
 #define GLVOL_SCENE_RECORDS_GLSL
 
 #ifndef NUM_LIGHTS
 #define NUM_LIGHTS 0
 #endif
-
-const int LEAF_VOLUME_SHADING = 1;
-const int LEAF_SURFACE = 2;
-const int LEAF_VOLUME = 4;
 
 struct LeafRecord {
     mat4 atlasFromWorld;

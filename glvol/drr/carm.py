@@ -35,6 +35,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..errors import SceneError
+from ..scene.camera import MAX_VIEWPORT
 from ..scene.transform import rotation, translation
 from ._checks import check_format, finite_float, json_text, parse_json, positive_int, rigid_matrix, strict_keys, vector
 
@@ -113,8 +114,8 @@ class CArm:
             raise SceneError(f"CArm detector_size_px: expected (width, height) in pixels, got {size!r}")
         w = positive_int(size[0], "CArm detector_size_px width")
         h = positive_int(size[1], "CArm detector_size_px height")
-        if w > 16384 or h > 16384:
-            raise SceneError(f"CArm detector_size_px: at most 16384 pixels a side, got {size!r}")
+        if w > MAX_VIEWPORT or h > MAX_VIEWPORT:
+            raise SceneError(f"CArm detector_size_px: at most {MAX_VIEWPORT} pixels a side, got {size!r}")
         spacing = vector(self.pixel_spacing_mm, 2, "CArm pixel_spacing_mm", positive=True)
         sdd = finite_float(self.source_to_detector_mm, "CArm source_to_detector_mm", positive=True)
         sid = finite_float(self.source_to_isocentre_mm, "CArm source_to_isocentre_mm", positive=True)

@@ -1,9 +1,16 @@
 """Layout constants shared by Python and GLSL, defined once here.
 
 The program assembler emits each constant as a ``#define`` into every program
-whose source mentions it (style point 4: binding points and work-group sizes
-are never written twice).
+whose source mentions it (style point 4: binding points, work-group sizes and
+record flags are never written twice).
+
+The records the host packs for the shaders have one numpy structured dtype each
+(:data:`RECORDS`): field order, offsets and size follow the GLSL struct of the
+same name under its block's layout rule; ``tests/test_records.py`` parses the
+GLSL structs and checks that they agree.
 """
+import numpy as np
+
 from ..scene.transfer import TABLE_SIZE
 
 #: Shader storage buffer binding points.
@@ -66,4 +73,56 @@ CONSTANTS = {
     "NCC_SUM_COUNT": 6,  # floats per NCC partial row: |Omega|, sum I, sum J, sum I^2, sum J^2, sum I J
 }
 
-ALL = {**BINDINGS, **UNITS, **WORK_GROUPS, **CONSTANTS}
+#: LeafRecord.info.x bits (glsl/lib/scene_records.glsl).
+LEAF_FLAGS = {
+    "LEAF_VOLUME_SHADING": 1,  # gradient-shaded volume samples (leaf.shading)
+    "LEAF_SURFACE": 2,  # the boundary is drawn as a surface
+    "LEAF_VOLUME": 4,  # a volume leaf (else a material leaf)
+    "LEAF_EMISSION_ONLY": 8,  # glsl/lib/lighting.glsl: neither lit nor casting shadows
+}
+
+#: CsgNode.op codes (glsl/lib/csg.glsl).
+CSG_OP_CODES = {
+    "CSG_OP_UNION": 0,
+    "CSG_OP_INTERSECTION": 1,
+    "CSG_OP_DIFFERENCE": 2,  # the first child minus the others
+}
+
+# GLSL mat4 is column-major: a (4, 4) field holds the matrix's transpose (row i = column i).
+#: LeafRecord per leaf, std430 storage buffer BINDING_LEAVES (glsl/lib/scene_records.glsl).
+LEAF_RECORD = np.dtype([
+    ("atlas_from_world", "<f4", (4, 4)),
+    ("gradient_to_world", "<f4", (4, 4)),
+    ("tf_map", "<f4", (4,)),
+    ("atlas_texel", "<f4", (4,)),
+    ("material", "<f4", (4,)),
+    ("surface", "<f4", (4,)),
+    ("surface_phong", "<f4", (4,)),
+    ("volume_phong", "<f4", (4,)),
+    ("atlas_voxel_lo", "<f4", (4,)),
+    ("atlas_voxel_hi", "<f4", (4,)),
+    ("info", "<i4", (4,)),
+])
+
+#: LightRecord per light, std140 uniform block BINDING_LIGHTS (glsl/lib/scene_records.glsl).
+LIGHT_RECORD = np.dtype([
+    ("position", "<f4", (4,)),
+    ("color", "<f4", (4,)),
+])
+
+#: CsgNode per CSG node, std430 storage buffer BINDING_CSG (glsl/lib/csg.glsl).
+CSG_NODE = np.dtype([
+    ("op", "<i4"),
+    ("first_child", "<i4"),
+    ("child_count", "<i4"),
+    ("parent", "<i4"),
+])
+
+#: GLSL struct name -> (dtype, file under glsl/ declaring it, block layout rule).
+RECORDS = {
+    "LeafRecord": (LEAF_RECORD, "lib/scene_records.glsl", "std430"),
+    "LightRecord": (LIGHT_RECORD, "lib/scene_records.glsl", "std140"),
+    "CsgNode": (CSG_NODE, "lib/csg.glsl", "std430"),
+}
+
+ALL = {**BINDINGS, **UNITS, **WORK_GROUPS, **CONSTANTS, **LEAF_FLAGS, **CSG_OP_CODES}

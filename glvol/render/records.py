@@ -1,6 +1,8 @@
 """Scene description -> GPU records: leaf records, CSG records, lights, specialization.
 
-Byte layouts mirror ``glsl/lib/scene_records.glsl`` and ``glsl/lib/csg.glsl``.
+The byte layouts are the record dtypes of :mod:`glvol.gl.layout` (``LEAF_RECORD``,
+``CSG_NODE``, ``LIGHT_RECORD``), which ``tests/test_records.py`` checks against the GLSL
+structs of ``glsl/lib/scene_records.glsl`` and ``glsl/lib/csg.glsl``.
 Volume leaves come first (GPU leaf indices 0 .. NUM_VOLUMES - 1), then material
 leaves, so the sampling loop runs over volumes only.
 """
@@ -11,26 +13,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SceneError
+from ..gl.layout import CSG_NODE, CSG_OP_CODES, LEAF_FLAGS, LEAF_RECORD, LIGHT_RECORD
 from ..scene.camera import Camera
-from ..scene.scene import CSGNode, Leaf, Scene
+from ..scene.scene import CSG_OPS, CSGNode, Leaf, Scene
 
-LEAF_VOLUME_SHADING = 1
-LEAF_SURFACE = 2
-LEAF_VOLUME = 4
-LEAF_EMISSION_ONLY = 8  # glsl/lib/lighting.glsl: neither lit nor casting shadows
 #: GPU value of an unbounded shadow ray (RenderOptions.shadow_length None).
 UNBOUNDED_SHADOW_LENGTH = 3.0e38
-CSG_OP_CODES = {"union": 0, "intersection": 1, "difference": 2}
-
-# std430 LeafRecord: 2 mat4 + 6 vec4 + 1 ivec4 = 32 + 24 + 4 = 60 words.
-LEAF_RECORD_FLOATS = 68
+#: CSGNode.op ("union", ...) -> its CsgNode.op code (CSG_OP_UNION, ...).
+CSG_CODE_OF_OP = {op: CSG_OP_CODES[f"CSG_OP_{op.upper()}"] for op in CSG_OPS}
 
 
 @dataclass(frozen=True)
 class CsgLayout:
     """CSG nodes in post-order with their children entries, and each leaf's parent/root."""
 
-    nodes: np.ndarray  # (n, 4) int32: op, first child entry, child count, parent
+    nodes: np.ndarray  # (n,) CSG_NODE: op, first child entry, child count, parent
     children: np.ndarray  # (e,) int32: leaf index >= 0, node -1 - n
     leaf_parent: dict  # id(leaf) -> node index or -1
     leaf_root: dict  # id(leaf) -> root node index or -1
@@ -56,7 +53,7 @@ def csg_layout(scene: Scene, leaf_index: dict) -> CsgLayout:
         index = len(nodes)
         first = len(children)
         children.extend(entries)
-        nodes.append([CSG_OP_CODES[node.op], first, len(entries), -1])
+        nodes.append([CSG_CODE_OF_OP[node.op], first, len(entries), -1])
         for c, e in zip(node.children, entries):
             if isinstance(c, Leaf):
                 parent[id(c)] = index
@@ -75,7 +72,7 @@ def csg_layout(scene: Scene, leaf_index: dict) -> CsgLayout:
             parent[id(item)] = -1
             root[id(item)] = -1
     return CsgLayout(
-        np.asarray(nodes, np.int32).reshape(-1, 4),
+        np.array([tuple(node) for node in nodes], CSG_NODE),
         np.asarray(children, np.int32),
         parent,
         root,
@@ -93,9 +90,8 @@ def tf_coordinate_map(tf, stored) -> tuple:
 
 
 def leaf_records(order, atlas, tf_table, csg: CsgLayout) -> bytes:
-    """Pack LeafRecord structs for ``order`` (GPU leaf order)."""
-    out = np.zeros((len(order), LEAF_RECORD_FLOATS), np.float32)
-    info = np.zeros((len(order), 4), np.int32)
+    """Pack LeafRecord structs (``LEAF_RECORD``) for ``order`` (GPU leaf order)."""
+    out = np.zeros(len(order), LEAF_RECORD)
     for i, leaf in enumerate(order):
         atlas_from_world = np.eye(4)
         gradient_to_world = np.eye(4)
@@ -121,9 +117,9 @@ def leaf_records(order, atlas, tf_table, csg: CsgLayout) -> bytes:
             atlas_from_voxel = atlas.atlas_from_voxel(leaf.volume)
             voxel_lo = atlas_from_voxel @ np.array([0.0, 0.0, 0.0, 1.0])
             voxel_hi = atlas_from_voxel @ np.array([*(np.asarray(stored.shape, float) - 1.0), 1.0])
-            flags |= LEAF_VOLUME
+            flags |= LEAF_FLAGS["LEAF_VOLUME"]
             if leaf.shading is not None:
-                flags |= LEAF_VOLUME_SHADING
+                flags |= LEAF_FLAGS["LEAF_VOLUME_SHADING"]
         else:
             # The box a shadow ray tests for a material (glsl/lib/lighting.glsl): the boundary's
             # bounding box in the object frame, reached by object_from_world; texel 0, no margin.
@@ -132,34 +128,37 @@ def leaf_records(order, atlas, tf_table, csg: CsgLayout) -> bytes:
             voxel_lo = np.array([*vertices.min(axis=0), 1.0])
             voxel_hi = np.array([*vertices.max(axis=0), 1.0])
         if leaf.emission_only:
-            flags |= LEAF_EMISSION_ONLY
+            flags |= LEAF_FLAGS["LEAF_EMISSION_ONLY"]
         mat = leaf.material
         surface = mat.surface
         if surface.visible:
-            flags |= LEAF_SURFACE
+            flags |= LEAF_FLAGS["LEAF_SURFACE"]
         shading = leaf.shading.as_vec4() if leaf.shading is not None else (0, 0, 0, 1)
+        record = out[i]
         # GLSL mat4 is column-major: store the transpose's rows.
-        out[i, 0:16] = np.asarray(atlas_from_world, np.float32).T.reshape(-1)
-        out[i, 16:32] = np.asarray(gradient_to_world, np.float32).T.reshape(-1)
-        out[i, 32:36] = tf_map
-        out[i, 36:40] = texel
-        out[i, 40:44] = (*mat.color, 0.0 if leaf.is_volume else mat.extinction)
-        out[i, 44:48] = (*surface.color, surface.opacity)
-        out[i, 48:52] = surface.phong.as_vec4()
-        out[i, 52:56] = shading
-        out[i, 56:60] = voxel_lo
-        out[i, 60:64] = voxel_hi
-        info[i] = (flags, csg.leaf_parent[id(leaf)], csg.leaf_root[id(leaf)], 0)
-    out[:, 64:68] = info.view(np.float32)
+        record["atlas_from_world"] = np.asarray(atlas_from_world).T
+        record["gradient_to_world"] = np.asarray(gradient_to_world).T
+        record["tf_map"] = tf_map
+        record["atlas_texel"] = texel
+        record["material"] = (*mat.color, 0.0 if leaf.is_volume else mat.extinction)
+        record["surface"] = (*surface.color, surface.opacity)
+        record["surface_phong"] = surface.phong.as_vec4()
+        record["volume_phong"] = shading
+        record["atlas_voxel_lo"] = voxel_lo
+        record["atlas_voxel_hi"] = voxel_hi
+        record["info"] = (flags, csg.leaf_parent[id(leaf)], csg.leaf_root[id(leaf)], 0)
     return out.tobytes()
 
 
 def csg_records(csg: CsgLayout) -> bytes:
+    """The CsgRecords buffer (glsl/lib/csg.glsl): the CsgNode array, then the child entries."""
     children = csg.children if len(csg.children) else np.zeros(1, np.int32)
-    return csg.nodes.astype(np.int32).tobytes() + children.astype(np.int32).tobytes()
+    return csg.nodes.astype(CSG_NODE).tobytes() + children.astype(np.int32).tobytes()
 
 
-MAX_LIGHTS = 16384 // 32  # GL_MAX_UNIFORM_BLOCK_SIZE is at least 16 KiB; a LightRecord is 32 bytes
+#: Bytes of a uniform block every OpenGL 4.3 driver supports (the least GL_MAX_UNIFORM_BLOCK_SIZE).
+MIN_UNIFORM_BLOCK_BYTES = 16 * 1024
+MAX_LIGHTS = MIN_UNIFORM_BLOCK_BYTES // LIGHT_RECORD.itemsize
 
 
 def light_records(scene: Scene, camera: Camera) -> bytes:
@@ -169,15 +168,12 @@ def light_records(scene: Scene, camera: Camera) -> bytes:
     """
     if len(scene.lights) > MAX_LIGHTS:
         raise SceneError(f"scene has {len(scene.lights)} lights; at most {MAX_LIGHTS} fit the light uniform block")
-    rows = []
-    for light in scene.lights:
+    records = np.zeros(max(1, len(scene.lights)), LIGHT_RECORD)  # a block of no lights still holds one
+    for record, light in zip(records, scene.lights):
         light = light.resolved(camera)
-        if light.kind == "point":
-            pos = (*light.position, 1.0)
-        else:
-            pos = (*light.direction, 0.0)
-        rows.append([*pos, *(np.asarray(light.color) * light.intensity), 0.0])
-    return np.asarray(rows or [[0.0] * 8], np.float32).tobytes()
+        record["position"] = (*light.position, 1.0) if light.kind == "point" else (*light.direction, 0.0)
+        record["color"] = (*(np.asarray(light.color) * light.intensity), 0.0)
+    return records.tobytes()
 
 
 def lighting_effects(scene: Scene, order, options) -> dict:

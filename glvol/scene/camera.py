@@ -15,6 +15,9 @@ import numpy as np
 from ..errors import SceneError
 
 PROJECTIONS = ("perspective", "orthographic")
+#: Most pixels a side of an image glvol renders (camera viewports, C-arm detectors, scene files):
+#: the GL_MAX_TEXTURE_SIZE that OpenGL 4.3 requires of every driver.
+MAX_VIEWPORT = 16384
 
 
 def _vec3(value, what):
@@ -61,8 +64,8 @@ class Camera:
         if not (0 < float(self.fov_y) < 180):
             raise SceneError(f"camera fov_y must lie in (0, 180) degrees, got {self.fov_y}")
         self.width, self.height = int(self.width), int(self.height)
-        if self.width < 1 or self.height < 1 or self.width > 16384 or self.height > 16384:
-            raise SceneError(f"camera viewport must be 1..16384 pixels, got {self.width}x{self.height}")
+        if self.width < 1 or self.height < 1 or self.width > MAX_VIEWPORT or self.height > MAX_VIEWPORT:
+            raise SceneError(f"camera viewport must be 1..{MAX_VIEWPORT} pixels, got {self.width}x{self.height}")
         if self.ortho_height is None:
             self.ortho_height = 2.0 * np.linalg.norm(self.target - self.eye) * np.tan(np.radians(self.fov_y) / 2)
         if not (np.isfinite(self.ortho_height) and self.ortho_height > 0):

@@ -3,6 +3,9 @@
 :func:`load_scene` reads a ``.toml`` file and returns a :class:`SceneFile`:
 the :class:`~glvol.scene.Scene`, the file's camera (or None) and the render
 options found in the file. :func:`load_scene_text` does the same for a string.
+:meth:`SceneFile.render_setup` resolves what a render needs from them: the
+scene, the camera at the file's viewport and the
+:class:`~glvol.render.RenderOptions`, each with the caller's overrides.
 
 Every problem is a :class:`~glvol.errors.SceneError` whose message starts with
 the file and the key path of the offending value, and says what was expected
@@ -35,13 +38,18 @@ Full example
     width = 800                     # pixels, 1..16384; default render.width, else 512
     height = 600
 
-    [render]                        # optional; passed through as SceneFile.render
+    [render]                        # optional; RenderOptions fields (glvol.render.options), the size
     step_factor = 0.5               # > 0, sampling step in units of the smallest voxel edge
     max_fragments = 64              # integer in 1..256 (K, fragments kept per pixel)
     early_termination = 0.99        # in (0, 1]; 1 disables it
     mode = "composite"              # or "mip"
     empty_space_skipping = false    # tight boundaries around non-transparent bricks (thesis 3.2.4)
     brick_size = 8                  # voxels per brick edge, 1..256
+    lighting = "phong"              # or "l1" (shadow rays, thesis Eq. 3.5), "l2" (l1 + single scattering, Eq. 3.4)
+    shadow_step_factor = 1.0        # > 0, shadow-ray step in units of each volume's smallest voxel edge (l1, l2)
+    shadow_length = 200.0           # mm, >= 0, longest shadow ray; default: to the light / out of the scene
+    scatter_g = 0.3                 # Henyey-Greenstein asymmetry g in [-1, 1] (l2)
+    scatter_samples = 15            # integer in 1..15, scatter samples per volume sample (l2)
     # width = 800                   # image size, 1..16384; must agree with camera.width
     # height = 600
 
@@ -56,8 +64,10 @@ Full example
     intensity = 0.4
 
     [volumes.chest]                 # exactly one of path, dataset, phantom
-    path = "data/chest.npy"         # relative to this file; .npy, .npz, .nii, .nii.gz
-    spacing = [0.7, 0.7, 1.25]      # mm, > 0, one number or three; path volumes only (not NIfTI)
+    path = "data/chest.npy"         # relative to this file; any volume file glvol.io reads (.nii, .nii.gz,
+                                    # .nrrd, .nhdr, .mha, .mhd, .npy, .npz, .inr, .inv3) or a DICOM folder
+    spacing = [0.7, 0.7, 1.25]      # mm, > 0, one number or three; only for files without geometry (.npy, .npz)
+    # series = "1.2.840..."         # DICOM folders with several series: the SeriesInstanceUID to load
 
     [volumes.head]
     phantom = "chest_ct"            # glvol.phantoms.phantom_volume(name); dataset = glvol.datasets.volume(name)
@@ -149,33 +159,36 @@ import re
 import tomllib
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import GlvolError, SceneError
-from .camera import LIGHT_KINDS, PROJECTIONS, Camera, Light
+from ..render.options import MODES as RENDER_MODES
+from ..render.options import OPTIONS, OptionSpec, RenderOptions
+from .camera import LIGHT_KINDS, MAX_VIEWPORT, PROJECTIONS, Camera, Light
 from .material import Material, Phong, Surface
 from .mesh import MESH_SUFFIXES, Mesh
 from .scene import CSG_OPS, CSGNode, Leaf, Scene
 from .transfer import PRESETS, TransferFunction
 from .transform import as_affine, euler_xyz, scaling, translation
 from .volume import Volume
+from ..io import read_suffixes
 
-__all__ = ["SceneFile", "load_scene", "load_scene_text", "RENDER_MODES"]
+__all__ = ["RenderSetup", "SceneFile", "load_scene", "load_scene_text", "RENDER_MODES"]
 
-RENDER_MODES = ("composite", "mip")
-LIGHTING_MODELS = ("phong", "l1", "l2")  # glvol.render.options.LIGHTING_MODELS
-MAX_VIEWPORT = 16384
-MAX_FRAGMENTS = 256  # glvol.render.RenderOptions' limit on K
-VOLUME_SUFFIXES = (".npy", ".npz", ".nii", ".nii.gz")
+VOLUME_SUFFIXES = read_suffixes()
+#: Volume files whose geometry comes from the scene file's ``spacing``.
+SPACING_SUFFIXES = (".npy", ".npz")
 
 TOP_KEYS = (
     "name", "background", "render_items", "camera", "render", "lights",
     "volumes", "meshes", "transfer_functions", "materials", "objects", "csg",
 )
 CAMERA_KEYS = ("eye", "target", "up", "fov_y", "projection", "ortho_height", "width", "height")
-RENDER_KEYS = ("step_factor", "max_fragments", "early_termination", "mode", "empty_space_skipping", "brick_size",
-               "lighting", "shadow_step_factor", "shadow_length", "scatter_g", "scatter_samples", "width", "height")
+VIEWPORT_KEYS = ("width", "height")
+#: [render]: the RenderOptions fields declared scene_file (glvol.render.options.OPTIONS), and the viewport.
+RENDER_KEYS = tuple(name for name, spec in OPTIONS.items() if spec.scene_file) + VIEWPORT_KEYS
 LIGHT_KEYS = {
     "directional": ("kind", "direction", "color", "intensity"),
     "point": ("kind", "position", "color", "intensity"),
@@ -198,6 +211,14 @@ PHONG_KEYS = ("ambient", "diffuse", "specular", "shininess")
 OBJECT_KEYS = ("volume", "transfer_function", "material", "boundary", "shading", "emission_only", "transform")
 TRANSFORM_KEYS = ("translate", "rotate", "scale", "matrix")
 CSG_KEYS = ("op", "children")
+
+
+class RenderSetup(NamedTuple):
+    """What :meth:`SceneFile.render_setup` resolves: the scene, the camera and the render options."""
+
+    scene: Scene
+    camera: Camera
+    options: RenderOptions
 
 
 @dataclass(eq=False)
@@ -227,6 +248,35 @@ class SceneFile:
         if self.camera is not None:
             return self.camera
         return self.scene.default_camera(width=self.render.get("width", 512), height=self.render.get("height", 512))
+
+    def render_setup(self, width: int = None, height: int = None, **option_changes) -> RenderSetup:
+        """The scene, camera and render options the file asks for, with a caller's overrides
+        (``glvol render`` and ``glvol orbit`` pass their command lines).
+
+        Parameters
+        ----------
+        width, height : int, optional
+            Viewport in pixels, each over the file's (``[render]`` or ``[camera]``, else 512);
+            None keeps the file's.
+        **option_changes
+            :class:`~glvol.render.RenderOptions` fields over the file's ``[render]`` options.
+
+        Returns
+        -------
+        RenderSetup
+            ``(scene, camera, options)``; the camera is :meth:`resolved_camera` at that viewport.
+
+        Raises
+        ------
+        glvol.errors.SceneError
+            An unknown option or an invalid value (of an option or of the viewport).
+        """
+        camera = self.resolved_camera()
+        if width is not None or height is not None:
+            camera = camera.with_viewport(camera.width if width is None else width,
+                                          camera.height if height is None else height)
+        file_options = {k: v for k, v in self.render.items() if k not in VIEWPORT_KEYS}
+        return RenderSetup(self.scene, camera, RenderOptions().with_(**{**file_options, **option_changes}))
 
     def __repr__(self):
         items = ", ".join(f"{type(i).__name__}({i.name!r})" for i in self.scene.items)
@@ -503,7 +553,7 @@ class _Loader:
             raise self.error(at, f"no {what} named {name!r}: the file has no [{section}.NAME] tables")
         return name
 
-    def path(self, v, where, suffixes, what) -> str:
+    def path(self, v, where, suffixes, what, folder_ok=False) -> str:
         given = self.string(v, where)
         p = os.path.expanduser(given)
         resolved = os.path.normpath(p if os.path.isabs(p) else os.path.join(self.base_dir, p))
@@ -511,6 +561,8 @@ class _Loader:
         if not os.path.exists(resolved):
             raise self.error(where, f"{what} file not found: {resolved} (given {json.dumps(given)}{rel})")
         if os.path.isdir(resolved):
+            if folder_ok:
+                return resolved
             raise self.error(where, f"expected a {what} file, found a directory: {resolved}")
         if not resolved.lower().endswith(suffixes):
             raise self.error(where, f"unsupported {what} file type {json.dumps(given)}; expected {', '.join(suffixes)}")
@@ -569,31 +621,20 @@ class _Loader:
         out = {}
         for k, x in t.items():
             at = _join(w, k)
-            if k == "step_factor":
-                out[k] = self.number(x, at, lo=0.0, lo_open=True)
-            elif k == "max_fragments":
-                out[k] = self.number(x, at, lo=1, hi=MAX_FRAGMENTS, integer=True)
-            elif k == "early_termination":
-                out[k] = self.number(x, at, lo=0.0, hi=1.0, lo_open=True)
-            elif k == "mode":
-                out[k] = self.choice(x, at, RENDER_MODES)
-            elif k == "empty_space_skipping":
-                out[k] = self.boolean(x, at)
-            elif k == "brick_size":
-                out[k] = self.number(x, at, lo=1, hi=256, integer=True)
-            elif k == "lighting":
-                out[k] = self.choice(x, at, LIGHTING_MODELS)
-            elif k == "shadow_step_factor":
-                out[k] = self.number(x, at, lo=0.0, lo_open=True)
-            elif k == "shadow_length":
-                out[k] = self.number(x, at, lo=0.0)
-            elif k == "scatter_g":
-                out[k] = self.number(x, at, lo=-1.0, hi=1.0)
-            elif k == "scatter_samples":
-                out[k] = self.number(x, at, lo=1, hi=15, integer=True)
-            else:  # width, height
+            if k in VIEWPORT_KEYS:
                 out[k] = self.number(x, at, lo=1, hi=MAX_VIEWPORT, integer=True)
+            else:
+                out[k] = self.option(x, at, OPTIONS[k])
         return out
+
+    def option(self, v, where, spec: OptionSpec):
+        """A render option's value, checked against its declaration (type, range, choices)."""
+        if spec.choices is not None:
+            return self.choice(v, where, spec.choices)
+        if spec.kind is bool:
+            return self.boolean(v, where)
+        return self.number(v, where, lo=spec.lo, hi=spec.hi, lo_open=spec.lo_open, hi_open=spec.hi_open,
+                           integer=spec.kind is int)
 
     def camera(self, v, render: dict) -> Camera:
         w = "camera"
@@ -664,19 +705,27 @@ class _Loader:
         return given[0]
 
     def volume_spec(self, t, where) -> dict:
-        self.keys(t, where, VOLUME_SOURCES + ("spacing",))
+        self.keys(t, where, VOLUME_SOURCES + ("spacing", "series"))
         src = self.source(t, where, VOLUME_SOURCES)
         spec = {"source": src, "where": where}
         if src == "path":
-            spec["path"] = self.path(t["path"], _join(where, "path"), VOLUME_SUFFIXES, "volume")
+            spec["path"] = self.path(t["path"], _join(where, "path"), VOLUME_SUFFIXES, "volume", folder_ok=True)
+            folder = os.path.isdir(spec["path"])
             spec["spacing"] = None
             if "spacing" in t:
-                if spec["path"].lower().endswith((".nii", ".nii.gz")):
-                    raise self.error(_join(where, "spacing"), "a NIfTI file carries its own spacing (its affine); remove spacing")
+                if folder or not spec["path"].lower().endswith(SPACING_SUFFIXES):
+                    kind = "a DICOM series" if folder else "this file type"
+                    raise self.error(_join(where, "spacing"), f"{kind} carries its own geometry (its affine); remove spacing")
                 spec["spacing"] = self.vector(t["spacing"], _join(where, "spacing"), 3, scalar_ok=True, lo=0.0, lo_open=True)
+            spec["series"] = None
+            if "series" in t:
+                if not folder:
+                    raise self.error(_join(where, "series"), "chooses a series of a DICOM folder; path is a file")
+                spec["series"] = self.string(t["series"], _join(where, "series"))
         else:
-            if "spacing" in t:
-                raise self.error(_join(where, "spacing"), f"applies only to path volumes; a {src} carries its own spacing")
+            for key in ("spacing", "series"):
+                if key in t:
+                    raise self.error(_join(where, key), f"applies only to path volumes; a {src} carries its own geometry")
             spec["name"] = self.string(t[src], _join(where, src))
         return spec
 
@@ -961,7 +1010,7 @@ class _Loader:
             src = spec["source"]
             if src == "path":
                 with self.external(w, f"loading {spec['path']}"):
-                    vol = Volume.load(spec["path"], spacing=spec["spacing"], name=name)
+                    vol = Volume.load(spec["path"], spacing=spec["spacing"], name=name, series=spec["series"])
             else:
                 module, func = ("datasets", "volume") if src == "dataset" else ("phantoms", "phantom_volume")
                 vol = self.call_provider(module, func, spec["name"], _join(w, src))
