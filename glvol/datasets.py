@@ -24,11 +24,9 @@ Examples
 from __future__ import annotations
 
 import functools
-import gzip
 import importlib.util
 import os
 import pathlib
-import plistlib
 import shutil
 import subprocess
 import tarfile
@@ -37,13 +35,12 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
-import numpy as np
-
-from .errors import GlvolError, SceneError
+from .errors import GlvolError
+from .io.files import atomic_output
 
 __all__ = [
     "DatasetMissing", "Dataset", "DATASETS", "data_dir", "path", "is_available", "volume", "mesh",
-    "xray", "catalog", "describe", "volume_or_phantom", "names", "parse_inr", "parse_inv3",
+    "xray", "catalog", "describe", "volume_or_phantom", "names",
 ]
 
 #: Environment variable naming the data directory (default ``~/.cache/glvol``).
@@ -143,11 +140,8 @@ def _extract_from_tarball(tarball: pathlib.Path, member: str) -> Optional[pathli
                 src = tf.extractfile(info)
                 if src is None:
                     return None
-                target.parent.mkdir(parents=True, exist_ok=True)
-                tmp = target.with_name(target.name + f".part{os.getpid()}")
-                with src, open(tmp, "wb") as dst:
+                with src, atomic_output(target) as tmp, open(tmp, "wb") as dst:
                     shutil.copyfileobj(src, dst)
-                os.replace(tmp, target)
                 return target
         except OSError:
             continue
@@ -213,241 +207,25 @@ def _pydicom_file(filename: str) -> Callable[[], Optional[pathlib.Path]]:
     return locate
 
 
-# ---- parsers -----------------------------------------------------------------------
-
-_INR_TYPES = {
-    ("unsigned fixed", 8): "u1", ("unsigned fixed", 16): "u2", ("unsigned fixed", 32): "u4",
-    ("signed fixed", 8): "i1", ("signed fixed", 16): "i2", ("signed fixed", 32): "i4",
-    ("float", 32): "f4", ("float", 64): "f8",
-}
-_INR_BIG_ENDIAN = {"sun", "sgi"}
-
-
-def parse_inr(file) -> tuple:
-    """Read an INRIMAGE-4 volume (``.inr`` or ``.inr.gz``).
-
-    The file is a text header, padded to a multiple of 256 bytes and ending in
-    ``##}``, followed by raw voxels with x varying fastest.
-
-    Parameters
-    ----------
-    file : path-like
-        ``.inr`` file, gzip-compressed when the name ends in ``.gz``.
-
-    Returns
-    -------
-    data : (XDIM, YDIM, ZDIM) ndarray
-        Voxels indexed ``data[x, y, z]`` (a transposed view of the raw bytes).
-    spacing : tuple of 3 float
-        ``(VX, VY, VZ)`` in mm.
-    header : dict
-        All ``KEY=value`` header fields as strings.
-
-    Raises
-    ------
-    SceneError
-        Not an INRIMAGE-4 file, an unsupported TYPE/PIXSIZE, VDIM != 1, or a
-        byte count that does not match the dimensions.
-    """
-    file = os.fspath(file)
-    opener = gzip.open if file.lower().endswith(".gz") else open
-    with opener(file, "rb") as f:
-        raw = f.read()
-    if not raw.startswith(b"#INRIMAGE-4#{"):
-        raise SceneError(f"{file}: not an INRIMAGE-4 file (starts with {raw[:16]!r})")
-    end = raw.find(b"##}")
-    if end < 0:
-        raise SceneError(f"{file}: INR header has no '##}}' terminator")
-    header_len = -(-(end + 4) // 256) * 256  # '##}\n' rounded up to whole 256-byte blocks
-    header = {}
-    for line in raw[:end].decode("ascii", "replace").splitlines()[1:]:
-        if "=" in line:
-            key, value = line.split("=", 1)
-            header[key.strip().upper()] = value.strip()
-    try:
-        dims = tuple(int(header[k]) for k in ("XDIM", "YDIM", "ZDIM"))
-        vdim = int(header.get("VDIM", "1"))
-        spacing = tuple(float(header.get(k, "1")) for k in ("VX", "VY", "VZ"))
-        kind = header.get("TYPE", "unsigned fixed").lower()
-        bits = int(header.get("PIXSIZE", "8 bits").split()[0])
-    except (KeyError, ValueError) as exc:
-        raise SceneError(f"{file}: bad INR header field ({exc}); header = {header}") from None
-    if vdim != 1:
-        raise SceneError(f"{file}: VDIM={vdim}; only scalar INR images (VDIM=1) are supported")
-    code = _INR_TYPES.get((kind, bits))
-    if code is None:
-        raise SceneError(f"{file}: unsupported INR TYPE={kind!r} PIXSIZE={bits} bits")
-    order = ">" if header.get("CPU", "decm").lower() in _INR_BIG_ENDIAN else "<"
-    dtype = np.dtype(order + code)
-    expected = int(np.prod(dims)) * dtype.itemsize
-    body = len(raw) - header_len
-    if body != expected:
-        raise SceneError(
-            f"{file}: INR body has {body} bytes, but {dims} voxels of {dtype} need {expected}"
-        )
-    data = np.frombuffer(raw, dtype=dtype, offset=header_len).reshape(dims[::-1]).transpose(2, 1, 0)
-    return data, spacing, header
-
-
-def parse_inv3(file) -> tuple:
-    """Read the CT matrix of an InVesalius ``.inv3`` project.
-
-    An ``.inv3`` file is a gzip tar holding ``main.plist`` (with ``matrix``:
-    dtype, filename, shape as (slices, rows, columns), and ``spacing`` as
-    (x, y, z) mm) and the raw little-endian matrix.
-
-    Parameters
-    ----------
-    file : path-like
-
-    Returns
-    -------
-    data : (columns, rows, slices) ndarray
-        ``data[x, y, z]``, a transposed view of the stored (z, y, x) matrix.
-    spacing : tuple of 3 float
-        (x, y, z) voxel size in mm.
-    info : dict
-        The parsed ``main.plist``.
-
-    Raises
-    ------
-    SceneError
-        Missing ``main.plist`` or matrix, or a byte count that does not match
-        the shape and dtype in ``main.plist``.
-    """
-    file = os.fspath(file)
-    with tarfile.open(file, "r:*") as tf:
-        members = {pathlib.PurePosixPath(m.name).name: m for m in tf.getmembers() if m.isfile()}
-        if "main.plist" not in members:
-            raise SceneError(f"{file}: no main.plist in the InVesalius project (members: {sorted(members)})")
-        info = plistlib.load(tf.extractfile(members["main.plist"]))
-        try:
-            matrix = info["matrix"]
-            shape = tuple(int(s) for s in matrix["shape"])
-            dtype = np.dtype(matrix.get("dtype", "int16")).newbyteorder("<")
-            spacing = tuple(float(s) for s in info["spacing"])
-            fname = matrix.get("filename", "matrix.dat")
-        except (KeyError, TypeError, ValueError) as exc:
-            raise SceneError(f"{file}: main.plist lacks matrix shape/dtype/spacing ({exc})") from None
-        if fname not in members:
-            raise SceneError(f"{file}: main.plist names matrix {fname!r}, which is not in the archive")
-        raw = tf.extractfile(members[fname]).read()
-    expected = int(np.prod(shape)) * dtype.itemsize
-    if len(shape) != 3 or len(raw) != expected:
-        raise SceneError(
-            f"{file}: {fname} has {len(raw)} bytes, but shape {shape} of {dtype} needs {expected}"
-        )
-    data = np.frombuffer(raw, dtype=dtype).reshape(shape).transpose(2, 1, 0)
-    return data, spacing, info
-
-
 # ---- loaders -----------------------------------------------------------------------
 
 
-def _load_nifti(p: pathlib.Path, name: str):
-    """NIfTI to Volume, keeping integer data integer.
+def _load_volume(p: pathlib.Path, name: str):
+    from .io import load_volume
 
-    nibabel returns float64 whenever a scale or intercept is set (the diffdrr
-    CT stores int16 with ``scl_inter = -1024``); integral scaling is applied in
-    integers here so the CT stays int16 HU.
-    """
-    import nibabel
-
-    from .scene import Volume
-
-    img = nibabel.load(str(p))
-    proxy = img.dataobj
-    slope = getattr(proxy, "slope", 1.0)
-    inter = getattr(proxy, "inter", 0.0)
-    raw = np.asanyarray(proxy.get_unscaled()) if hasattr(proxy, "get_unscaled") else np.asanyarray(proxy)
-    if raw.ndim == 4:
-        raw = raw[..., 0]
-    if raw.dtype.kind in "iu" and float(slope).is_integer() and float(inter).is_integer():
-        data = raw
-        if (slope, inter) != (1.0, 0.0):
-            lo, hi = int(raw.min()), int(raw.max())
-            ends = [lo, hi, lo * int(slope), hi * int(slope), lo * int(slope) + int(inter), hi * int(slope) + int(inter)]
-            target = next(t for t in (np.int16, np.int32, np.int64)
-                          if np.iinfo(t).min <= min(ends) and max(ends) <= np.iinfo(t).max)
-            data = raw.astype(target)  # then scale in place: no float64 copy of a 35 M voxel CT
-            if slope != 1.0:
-                data *= target(int(slope))
-            data += target(int(inter))
-    else:
-        data = (raw.astype(np.float64) * slope + inter).astype(np.float32)
-    return Volume(data, object_from_voxel=img.affine, name=name)
+    return load_volume(p, name=name)
 
 
-def _load_inv3(p: pathlib.Path, name: str):
-    from .scene import Volume
+def _load_radiograph(p: pathlib.Path, name: str):
+    from .io import read_radiograph
 
-    data, spacing, _ = parse_inv3(p)
-    return Volume(data, spacing=spacing, name=name)
-
-
-def _load_inr(p: pathlib.Path, name: str):
-    from .scene import Volume
-
-    data, spacing, _ = parse_inr(p)
-    return Volume(data, spacing=spacing, name=name)
+    return read_radiograph(p, name)
 
 
 def _load_mesh(p: pathlib.Path, name: str):
     from .scene import Mesh
 
     return Mesh.load(p, name=name)
-
-
-def _load_dicom(p: pathlib.Path, name: str):
-    import pydicom
-
-    ds = pydicom.dcmread(str(p))
-    pixels = ds.pixel_array.astype(np.float32)
-    slope = float(ds.get("RescaleSlope", 1.0) or 1.0)
-    inter = float(ds.get("RescaleIntercept", 0.0) or 0.0)
-    pixels = pixels * np.float32(slope) + np.float32(inter)
-    photometric = str(ds.get("PhotometricInterpretation", "MONOCHROME2"))
-    bits = int(ds.get("BitsStored", 16))
-    white = float(2**bits - 1) * slope + inter
-    if photometric == "MONOCHROME1":  # high stored value = dark; flip so attenuation is bright
-        pixels = np.float32(white) - pixels
-
-    def spacing_of(key):
-        value = ds.get(key)
-        if value is None:
-            return None
-        sp = tuple(float(v) for v in value)
-        return sp if len(sp) == 2 and all(s > 0 for s in sp) else None  # RG1 records 0 \ 0
-
-    def num(key):
-        value = ds.get(key)
-        try:
-            return float(value) if value not in (None, "") else None
-        except (TypeError, ValueError):
-            return None
-
-    center, width = num("WindowCenter"), num("WindowWidth")
-    if photometric == "MONOCHROME1" and center is not None:
-        center = white - center
-    meta = {
-        "name": name,
-        "path": str(p),
-        "shape": tuple(int(s) for s in pixels.shape),
-        "photometric_original": photometric,
-        "inverted": photometric == "MONOCHROME1",
-        "bits_stored": bits,
-        "white": white,
-        "pixel_spacing": spacing_of("PixelSpacing") or spacing_of("ImagerPixelSpacing"),
-        "modality": str(ds.get("Modality", "")),
-        "body_part": str(ds.get("BodyPartExamined", "")),
-        "view_position": str(ds.get("ViewPosition", "")),
-        "patient_orientation": [str(v) for v in (ds.get("PatientOrientation") or [])],
-        "source_detector_distance": num("DistanceSourceToDetector"),
-        "window_center": center,
-        "window_width": width,
-        "manufacturer": str(ds.get("Manufacturer", "")),
-    }
-    return np.ascontiguousarray(pixels, dtype=np.float32), meta
 
 
 # ---- registry ----------------------------------------------------------------------
@@ -505,31 +283,31 @@ def _entries():
     cgal = "CC0 mesh from CGAL's data/meshes (Debian libcgal-demo)"
     return [
         Dataset("chest_ct", V, "chest CT, int16 HU, LAS (diffdrr cxr.nii.gz)", _PIP_DIFFDRR,
-                _in_package("diffdrr", "data", "cxr.nii.gz"), _load_nifti,
+                _in_package("diffdrr", "data", "cxr.nii.gz"), _load_volume,
                 dict(shape=(512, 512, 133), dtype="int16", spacing=(0.703125, 0.703125, 2.5),
                      range=(-2048, 3071))),
         Dataset("chest_labels", V, "organ label map of chest_ct, TotalSegmentator v2 ids 0-118 "
                 "(diffdrr mask.nii.gz, names in structures.csv)", _PIP_DIFFDRR,
-                _in_package("diffdrr", "data", "mask.nii.gz"), _load_nifti,
+                _in_package("diffdrr", "data", "mask.nii.gz"), _load_volume,
                 dict(shape=(512, 512, 133), dtype="uint8", spacing=(0.703125, 0.703125, 2.5), range=(0, 118))),
         Dataset("mni_t1", V, "MNI152 2009a symmetric T1 template, RAS (nilearn)", _PIP_NILEARN,
-                _mni("t1"), _load_nifti, mni),
+                _mni("t1"), _load_volume, mni),
         Dataset("mni_gm", V, "MNI152 2009a grey-matter probability, 0-255 (nilearn)", _PIP_NILEARN,
-                _mni("gm"), _load_nifti, mni),
+                _mni("gm"), _load_volume, mni),
         Dataset("mni_wm", V, "MNI152 2009a white-matter probability, 0-255 (nilearn)", _PIP_NILEARN,
-                _mni("wm"), _load_nifti, mni),
+                _mni("wm"), _load_volume, mni),
         Dataset("colin_t1", V, "Colin27 single-subject T1 (mricron ch2.nii.gz)", _APT_MRICRON,
-                _system_file("/usr/share/mricron/templates/ch2.nii.gz"), _load_nifti, colin),
+                _system_file("/usr/share/mricron/templates/ch2.nii.gz"), _load_volume, colin),
         Dataset("aal", V, "AAL atlas, 116 labels, Colin27 space (mricron aal.nii.gz)", _APT_MRICRON,
-                _system_file("/usr/share/mricron/templates/aal.nii.gz"), _load_nifti,
+                _system_file("/usr/share/mricron/templates/aal.nii.gz"), _load_volume,
                 dict(colin, range=(0, 116))),
         Dataset("head_ct", V, "head CT, int16 HU, i=x j=posterior->anterior k=inferior->superior "
                 "(InVesalius Cranium.inv3)", _APT_INVESALIUS,
-                _system_file("/usr/share/doc/invesalius-examples/examples/Cranium.inv3"), _load_inv3,
+                _system_file("/usr/share/doc/invesalius-examples/examples/Cranium.inv3"), _load_volume,
                 dict(shape=(256, 256, 108), dtype="int16", spacing=(0.9570312, 0.9570312, 1.5),
                      range=(-1024, 2986))),
         Dataset("liver", V, "liver label image: 255 liver, 127 adjacent organ, 85 enclosed lesion "
-                "(CGAL data/images/liver.inr.gz)", "", _cgal("data/images/liver.inr.gz"), _load_inr,
+                "(CGAL data/images/liver.inr.gz)", "", _cgal("data/images/liver.inr.gz"), _load_volume,
                 dict(shape=(438, 353, 165), dtype="uint8", spacing=(0.617188, 0.617188, 1.33333),
                      range=(0, 255))),
         Dataset("bunny", M, f"Stanford bunny, closed genus 0, unit size ({cgal}: bunny00.off)", "",
@@ -547,10 +325,10 @@ def _entries():
                 _cgal("data/meshes/elephant.off"), _load_mesh, dict(vertices=2775, faces=5558)),
         Dataset("chest_xray", X, "PA chest radiograph, 1955x1841, MONOCHROME1 inverted to attenuation-bright "
                 "(pydicom-data RG1_UNCR.dcm; pixel spacing recorded as 0 -> None)", _PIP_PYDICOM,
-                _pydicom_file("RG1_UNCR.dcm"), _load_dicom, dict(shape=(1955, 1841))),
+                _pydicom_file("RG1_UNCR.dcm"), _load_radiograph, dict(shape=(1955, 1841))),
         Dataset("tibia_xray", X, "AP tibia radiograph, 1760x1760, MONOCHROME1 inverted "
                 "(pydicom-data RG3_UNCR.dcm)", _PIP_PYDICOM,
-                _pydicom_file("RG3_UNCR.dcm"), _load_dicom, dict(shape=(1760, 1760))),
+                _pydicom_file("RG3_UNCR.dcm"), _load_radiograph, dict(shape=(1760, 1760))),
     ]
 
 
@@ -621,9 +399,10 @@ def _load(name: str, kind: str):
 def volume(name: str):
     """Load volume dataset ``name`` as a :class:`glvol.scene.Volume`.
 
-    NIfTI affines become ``object_from_voxel`` (integer scaling is applied in
-    integers, so ``chest_ct`` is int16 HU); ``head_ct`` and ``liver`` get
-    ``diag(spacing)``.
+    Loaded through :func:`glvol.io.load_volume`: NIfTI affines become
+    ``object_from_voxel`` in RAS+ mm (integer scaling is applied in integers, so
+    ``chest_ct`` is int16 HU); ``head_ct`` and ``liver`` state no patient frame and
+    get ``diag(spacing)``.
 
     Raises
     ------

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import GlvolError
+from .io.files import atomic_output
 
 IMAGE_SUFFIXES = (".png", ".exr")
 
@@ -39,17 +40,11 @@ def write_image(path, image: np.ndarray, background=(0.0, 0.0, 0.0), bits: int =
     img = np.asarray(image, np.float32)
     if img.ndim != 3 or img.shape[2] != 4:
         raise GlvolError(f"expected an (H, W, 4) RGBA image, got shape {img.shape}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
-    try:
+    with atomic_output(path) as tmp:
         if suffix == ".png":
             write_png(tmp, over_background(img, background), bits)
         else:
             write_exr(tmp, img)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 

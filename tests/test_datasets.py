@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from glvol import datasets as D
+from glvol.io.inr import parse_inr
+from glvol.io.inv3 import parse_inv3
 from glvol.errors import GlvolError, MeshError, SceneError
 from glvol.scene import Mesh, Volume
 
@@ -91,7 +93,7 @@ def test_head_ct_spacing_affine_and_orientation():
     v = D.volume("head_ct")
     np.testing.assert_allclose(v.object_from_voxel, np.diag([*v.spacing, 1.0]))
     # the stored matrix is (z, y, x); the Volume is (x, y, z) so spacing lines up with the axes
-    data, spacing, info = D.parse_inv3(D.path("head_ct"))
+    data, spacing, info = parse_inv3(D.path("head_ct"))
     assert tuple(info["matrix"]["shape"]) == v.shape[::-1]
     assert spacing[2] == 1.5 and v.spacing[2] == 1.5
 
@@ -218,7 +220,7 @@ def test_parse_inr_roundtrip(tmp_path, dtype, type_, bits, cpu):
     raw = _inr_bytes(arr, (0.5, 0.25, 2.0), type_, bits, cpu)
     for fname, payload in (("a.inr", raw), ("a.inr.gz", gzip.compress(raw))):
         (tmp_path / fname).write_bytes(payload)
-        data, spacing, header = D.parse_inr(tmp_path / fname)
+        data, spacing, header = parse_inr(tmp_path / fname)
         np.testing.assert_array_equal(data, arr)
         assert spacing == (0.5, 0.25, 2.0)
         assert header["XDIM"] == "5"
@@ -228,13 +230,13 @@ def test_parse_inr_rejects_bad_files(tmp_path):
     arr = np.zeros((4, 4, 4), np.uint8)
     (tmp_path / "short.inr").write_bytes(_inr_bytes(arr, (1, 1, 1), "unsigned fixed", 8)[:-5])
     with pytest.raises(SceneError, match="bytes"):
-        D.parse_inr(tmp_path / "short.inr")
+        parse_inr(tmp_path / "short.inr")
     (tmp_path / "bad.inr").write_bytes(b"P5\n4 4\n255\n" + bytes(16))
     with pytest.raises(SceneError, match="not an INRIMAGE-4"):
-        D.parse_inr(tmp_path / "bad.inr")
+        parse_inr(tmp_path / "bad.inr")
     (tmp_path / "type.inr").write_bytes(_inr_bytes(arr, (1, 1, 1), "packed", 8))
     with pytest.raises(SceneError, match="packed"):
-        D.parse_inr(tmp_path / "type.inr")
+        parse_inr(tmp_path / "type.inr")
 
 
 def _inv3(path, matrix, spacing, shape=None):
@@ -251,9 +253,9 @@ def _inv3(path, matrix, spacing, shape=None):
 def test_parse_inv3_roundtrip_and_byte_count(tmp_path):
     zyx = np.arange(3 * 4 * 5, dtype=np.int16).reshape(3, 4, 5) - 30
     _inv3(tmp_path / "a.inv3", zyx, (0.5, 0.6, 2.0))
-    data, spacing, _ = D.parse_inv3(tmp_path / "a.inv3")
+    data, spacing, _ = parse_inv3(tmp_path / "a.inv3")
     assert data.shape == (5, 4, 3) and spacing == (0.5, 0.6, 2.0)
     np.testing.assert_array_equal(data, zyx.transpose(2, 1, 0))
     _inv3(tmp_path / "b.inv3", zyx, (1, 1, 1), shape=(3, 4, 6))
     with pytest.raises(SceneError, match="bytes"):
-        D.parse_inv3(tmp_path / "b.inv3")
+        parse_inv3(tmp_path / "b.inv3")

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 import glvol
-from glvol.drr import AttenuationVolume, CArm, Pose, carm_orientation, pelvis_ct, simulate_xray
+from glvol.drr import AttenuationVolume, CArm, Pose, carm_orientation, simulate_xray
 from glvol.drr.gpu import DrrRenderer
 from glvol.errors import SceneError, SimilarityError
+from glvol.phantoms import pelvis_ct
 from glvol.registration import Registration, RegistrationError, RegistrationOptions, build_levels, register
 from glvol.registration.pyramid import ct_level, detector_factor, volume_factors, xray_level
 
@@ -244,45 +245,6 @@ def test_an_evaluation_off_the_detector_is_the_worst_value_not_an_error(case, gl
 # ---- files and the command line ------------------------------------------------------------------
 
 
-def _write_nrrd(path, data, spacing, origin, encoding):
-    import gzip
-
-    body = np.ascontiguousarray(data.transpose(2, 1, 0)).astype("<i2").tobytes()
-    if encoding == "gzip":
-        body = gzip.compress(body)
-    sx, sy, sz = spacing
-    header = (f"NRRD0004\n# written by a test\ntype: short\ndimension: 3\nspace: left-posterior-superior\n"
-              f"sizes: {' '.join(str(s) for s in data.shape)}\n"
-              f"space directions: ({sx},0,0) (0,{sy},0) (0,0,{sz})\nkinds: domain domain domain\n"
-              f"endian: little\nencoding: {encoding}\nspace origin: ({origin[0]},{origin[1]},{origin[2]})\n\n")
-    path.write_bytes(header.encode() + body)
-
-
-@pytest.mark.parametrize("encoding", ["raw", "gzip"])
-def test_ct_files_nrrd_npy_nifti(tmp_path, encoding):
-    from glvol.registration.io import load_ct
-
-    hu = pelvis_ct((12, 10, 8), 8.0)
-    _write_nrrd(tmp_path / "ct.nrrd", hu.data, (8.0, 8.0, 8.0), (-44.0, -36.0, -28.0), encoding)
-    ct = load_ct(tmp_path / "ct.nrrd")
-    np.testing.assert_array_equal(ct.data, hu.data)
-    np.testing.assert_allclose(ct.object_from_voxel, hu.object_from_voxel)
-    np.save(tmp_path / "ct.npy", hu.data)
-    assert load_ct(tmp_path / "ct.npy", spacing=8.0).shape == (12, 10, 8)
-    import nibabel
-
-    nibabel.save(nibabel.Nifti1Image(hu.data, hu.object_from_voxel), str(tmp_path / "ct.nii.gz"))
-    np.testing.assert_array_equal(load_ct(tmp_path / "ct.nii.gz").data, hu.data)
-    with pytest.raises(SceneError, match="spacing is only for .npy"):
-        load_ct(tmp_path / "ct.nrrd", spacing=1.0)
-    (tmp_path / "bad.nrrd").write_bytes(b"not a nrrd file")
-    with pytest.raises(SceneError, match="not a readable NRRD file"):
-        load_ct(tmp_path / "bad.nrrd")
-    (tmp_path / "ct.mha").write_bytes(b"x")
-    with pytest.raises(SceneError, match="unsupported CT file 'ct.mha'"):
-        load_ct(tmp_path / "ct.mha")
-
-
 def test_real_radiograph_loading_and_preprocessing():
     """RG1_UNCR.dcm (pydicom-data): MONOCHROME1 inverted to attenuation-bright, windowed to [0, 1],
     resampled to a 256² detector (qualitative: lungs dark, mediastinum and spine bright)."""
@@ -332,6 +294,18 @@ def test_cli_register(glctx, tmp_path, capsys):
                              "--xray", str(tmp_path / "x0.exr")]) == 2  # 3 X-rays, 2 C-arms
     assert "give one --carm per --xray" in capsys.readouterr().err
     assert glvol.register is not None
+
+
+def test_cli_register_refuses_an_unwritable_output_before_the_work(tmp_path, capsys):
+    from cli.main import main
+
+    (tmp_path / "file").write_text("x")
+    missing = str(tmp_path / "missing.json")  # never read: the output is checked first
+    args = ["register", "--ct", str(tmp_path / "no-ct.nii"), "--xray", missing, "--carm", missing,
+            "--init", missing, "-o", str(tmp_path / "file" / "result.json")]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is a file, not a folder" in err[0]
 
 
 # ---- the benchmark's bookkeeping -----------------------------------------------------------------

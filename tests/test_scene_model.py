@@ -279,10 +279,14 @@ def test_volume_load_nifti_rejects_spacing_and_drops_singleton_4d(tmp_path):
 def test_volume_load_errors(tmp_path):
     with pytest.raises(SceneError, match="volume file not found"):
         Volume.load(tmp_path / "missing.npy")
-    bad = tmp_path / "vol.nrrd"
+    bad = tmp_path / "vol.vtk"
     bad.write_bytes(b"not a volume")
-    with pytest.raises(SceneError, match=r"unsupported file type .*\.npy, \.npz, \.nii, \.nii\.gz"):
+    with pytest.raises(SceneError, match=r"unsupported volume file type; glvol reads \.nii, \.nii\.gz, \.nrrd"):
         Volume.load(bad)
+    junk = tmp_path / "vol.nrrd"
+    junk.write_bytes(b"not a volume")
+    with pytest.raises(SceneError, match="not a readable NRRD file"):
+        Volume.load(junk)
     flat = tmp_path / "flat.npy"
     np.save(flat, np.zeros((4, 4)))
     with pytest.raises(SceneError, match="expected a 3D array"):

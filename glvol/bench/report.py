@@ -29,11 +29,12 @@ def machine() -> dict:
 
 
 def write_json(path, benchmark: str, records: list) -> Path:
+    from ..io.files import atomic_output
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps({"benchmark": benchmark, "machine": machine(), "records": records}, indent=2, default=_jsonable) + "\n")
-    os.replace(tmp, path)
+    text = json.dumps({"benchmark": benchmark, "machine": machine(), "records": records}, indent=2, default=_jsonable)
+    with atomic_output(path) as tmp:
+        tmp.write_text(text + "\n")
     return path
 
 

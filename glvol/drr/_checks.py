@@ -103,8 +103,10 @@ def parse_json(text_or_path, what: str):
 
 def json_text(data: dict, path=None) -> str:
     """Indented JSON text of ``data``; also written to ``path`` (with a final newline) when given."""
+    from ..io.files import atomic_output
+
     text = json.dumps(data, indent=2)
     if path is not None:
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(text + "\n")
+        with atomic_output(path) as tmp:
+            tmp.write_text(text + "\n", encoding="utf-8")
     return text

@@ -1,7 +1,6 @@
 """Volumes: a 3D scalar array on a regular grid and its placement in millimetres."""
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,6 +28,10 @@ class Volume:
         affine). Default ``diag(spacing)``.
     name : str
         Used in messages and logs.
+    patient_frame : {"RAS", None}
+        ``"RAS"`` when ``object_from_voxel`` maps into glvol's RAS+ patient frame
+        (:mod:`glvol.io.orientation`; the readers set it when the file states its
+        frame); None when the orientation is not known.
 
     The volume occupies the box ``[-0.5, n - 0.5]`` in voxel coordinates (whole
     voxels), which is its default boundary.
@@ -38,10 +41,13 @@ class Volume:
     spacing: tuple = None
     object_from_voxel: np.ndarray = None
     name: str = "volume"
+    patient_frame: str = None
     _range: tuple = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
         self.data = _coerce_data(self.data, self.name)
+        if self.patient_frame not in (None, "RAS"):
+            raise SceneError(f"volume {self.name!r}: patient_frame must be 'RAS' or None, got {self.patient_frame!r}")
         if self.object_from_voxel is not None and self.spacing is not None:
             raise SceneError(
                 f"volume {self.name!r}: give either spacing or object_from_voxel, not both "
@@ -90,48 +96,11 @@ class Volume:
         return np.full(3, -0.5), n - 0.5
 
     @classmethod
-    def load(cls, path, spacing=None, name=None) -> "Volume":
-        """Load ``.npy``, ``.npz`` (first array, or ``data`` with optional ``spacing``) or NIfTI.
+    def load(cls, path, spacing=None, name=None, series=None) -> "Volume":
+        """Load a volume file or DICOM folder through :func:`glvol.io.load_volume` (every format glvol reads)."""
+        from ..io import load_volume
 
-        NIfTI orientation is honoured: the image affine becomes ``object_from_voxel``.
-        """
-        path = os.fspath(path)
-        name = name or os.path.basename(path)
-        if not os.path.exists(path):
-            raise SceneError(f"volume file not found: {path}")
-        lower = path.lower()
-        if lower.endswith(".nii") or lower.endswith(".nii.gz"):
-            import nibabel
-
-            img = nibabel.load(path)
-            data = np.asanyarray(img.dataobj)
-            if data.ndim == 4:
-                data = data[..., 0]
-            if img.get_data_dtype().kind in "iu" and data.dtype.kind == "f" and np.all(data == np.round(data)):
-                data = data.astype(np.int64)  # integer data with an integer intercept (CT in HU) stays integer
-            if spacing is not None:
-                raise SceneError(f"volume {name!r}: spacing comes from the NIfTI header; do not pass it")
-            return cls(_squeeze3(data, name), object_from_voxel=img.affine, name=name)
-        if lower.endswith(".npy"):
-            return cls(_squeeze3(np.load(path), name), spacing=spacing, name=name)
-        if lower.endswith(".npz"):
-            with np.load(path) as z:
-                arrays = [k for k in z.files if k != "spacing"]
-                if not arrays:
-                    raise SceneError(f"volume {name!r}: {path} holds no volume array (only {z.files})")
-                key = "data" if "data" in z.files else arrays[0]
-                data = z[key]
-                if spacing is None and "spacing" in z.files:
-                    spacing = z["spacing"]
-            return cls(_squeeze3(data, name), spacing=spacing, name=name)
-        raise SceneError(f"volume {name!r}: unsupported file type {path!r} (use .npy, .npz, .nii, .nii.gz)")
-
-
-def _squeeze3(data, name):
-    data = np.asarray(data)
-    if data.ndim != 3:
-        raise SceneError(f"volume {name!r}: expected a 3D array, got shape {data.shape}")
-    return data
+        return load_volume(path, spacing=spacing, name=name, series=series)
 
 
 def _coerce_data(data, name) -> np.ndarray:
@@ -143,10 +112,13 @@ def _coerce_data(data, name) -> np.ndarray:
     if a.dtype == np.bool_:
         a = a.astype(np.uint8)
     if a.dtype.kind == "f":
-        if not np.all(np.isfinite(a)):
-            bad = int(np.count_nonzero(~np.isfinite(a)))
-            raise SceneError(f"volume {name!r}: {bad} NaN/Inf voxels; replace them before rendering")
-        return np.ascontiguousarray(a, dtype=np.float32)
+        with np.errstate(over="ignore"):
+            stored = np.ascontiguousarray(a, dtype=np.float32)
+        if not np.all(np.isfinite(stored)):  # checked after the cast: float64 beyond 3.4e38 becomes Inf
+            bad = int(np.count_nonzero(~np.isfinite(stored)))
+            raise SceneError(f"volume {name!r}: {bad} NaN/Inf voxels (or values beyond float32's "
+                             "range +-3.4e38); replace them before rendering")
+        return stored
     if a.dtype in SUPPORTED_DTYPES:
         return np.ascontiguousarray(a)
     if a.dtype.kind in "iu":

@@ -1,0 +1,87 @@
+"""Output files: checked before any work, written whole or not at all.
+
+A medical tool must never leave a half-written volume or image under the user's
+name: every writer goes through :func:`atomic_output`, which writes a hidden temp
+file beside the target and renames it over the target only when the writer
+returned. Errors name the user's path, never the temp file.
+"""
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import tempfile
+from pathlib import Path
+
+from ..errors import GlvolError
+
+
+class OutputPathError(GlvolError, OSError):
+    """An output path cannot be written: its folder is missing, read-only or a file, or it is a folder."""
+
+
+def check_output_path(path, suffixes=None) -> Path:
+    """``path`` as a Path after checking that a file can be created there.
+
+    Parameters
+    ----------
+    path : path-like
+    suffixes : sequence of str, optional
+        Accepted (lower-case) endings, e.g. ``(".nii", ".nii.gz")``.
+
+    Raises
+    ------
+    OutputPathError
+        ``path`` is a folder, its parent is a file or is not writable, or its suffix
+        is not one of ``suffixes``. A missing parent folder is fine (it is created).
+    """
+    if not isinstance(path, (str, os.PathLike)):
+        raise OutputPathError(f"an output path must be a str or os.PathLike, got {type(path).__name__}")
+    path = Path(path)
+    if path.is_dir():
+        raise OutputPathError(f"{path}: is a folder; give a file name")
+    if suffixes is not None and not path.name.lower().endswith(tuple(suffixes)):
+        raise OutputPathError(f"{path}: unsupported output type; use one of {', '.join(suffixes)}")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputPathError(f"{path}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{path}: folder {parent} is not writable")
+    return path
+
+
+@contextlib.contextmanager
+def atomic_output(path, suffixes=None):
+    """Yield a temp path beside ``path``; on success rename it to ``path``, else remove it.
+
+    The temp file keeps the target's full suffix (``.nii.gz``), so writers that pick
+    their format or compression from the name behave as for the target.
+
+    Raises
+    ------
+    OutputPathError
+        See :func:`check_output_path`; also when the disk is full or writing fails
+        with any other ``OSError`` (the message names ``path``).
+    """
+    path = check_output_path(path, suffixes)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputPathError(f"{path}: cannot create folder {path.parent}: {exc.strerror}") from None
+    name = path.name
+    dot = name.find(".", 1)
+    suffix = name[dot:] if dot > 0 else ""
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{name}.", suffix=f".tmp{suffix}", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except OSError as exc:
+        reason = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+        raise OutputPathError(f"{path}: cannot write: {reason}") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
