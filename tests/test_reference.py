@@ -34,6 +34,12 @@ def constant_tf(alpha, color=(0.3, 0.6, 0.9), unit=None):
     return TransferFunction([[0, *color, alpha], [1000, *color, alpha]], unit_distance=unit)
 
 
+def test_frame_where_no_ray_hits_anything_is_transparent():
+    cube = material_leaf(Mesh.box((-5, -5, -5), (5, 5, 5)), 0.1)
+    img = render_reference(Scene([cube], lights=[]), ortho_down_z((100, 0, 0), 8, 4))  # looks past the cube
+    assert img.shape == (4, 4, 4) and not img.any()
+
+
 # ---------------------------------------------------------------- (1) homogeneous material
 
 

@@ -152,12 +152,12 @@ def build_gaps(frags: RayFragments, n_leaves: int, tables: CSGTables) -> Gaps:
     group_off = np.zeros(n_rays + 1, np.int64)
     group_off[1:] = np.cumsum(groups_per_ray)
     # Integer cumulative sums are exact, so "global cumsum minus the ray's start" is safe.
-    cum = np.cumsum(delta, axis=0)
-    cum_before_ray = np.zeros((n_rays, n_leaves), np.int64)
-    has_prev = group_off[:-1] > 0
-    cum_before_ray[has_prev] = cum[group_off[:-1][has_prev] - 1]
-    ray_total = np.zeros((n_rays, n_leaves), np.int64)
-    ray_total[:] = np.where(groups_per_ray[:, None] > 0, cum[np.maximum(group_off[1:] - 1, 0)] - cum_before_ray, 0)
+    # cum[g] sums the groups before g (row 0 is zero), so rays without any group (and a
+    # frame in which no ray hits anything) need no special case.
+    cum = np.zeros((G + 1, n_leaves), np.int64)
+    cum[1:] = np.cumsum(delta, axis=0)
+    cum_before_ray = cum[group_off[:-1]]
+    ray_total = cum[group_off[1:]] - cum_before_ray
     counter0 = -ray_total  # #back - #front
 
     gaps_per_ray = groups_per_ray + 1
@@ -175,7 +175,7 @@ def build_gaps(frags: RayFragments, n_leaves: int, tables: CSGTables) -> Gaps:
     t1 = np.full(NG, np.inf)
     t1[has_next_g] = group_t_start[next_group[has_next_g]]
     counter = counter0[gap_ray].copy()
-    counter[has_prev_g] += cum[prev_group[has_prev_g]] - cum_before_ray[gap_ray[has_prev_g]]
+    counter[has_prev_g] += cum[prev_group[has_prev_g] + 1] - cum_before_ray[gap_ray[has_prev_g]]
     inside = counter > 0
     active, item_value = tables.evaluate(inside)
     gap_before = gap_off[ray] + (frag_group - group_off[ray]) if F else np.zeros(0, np.int64)
