@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import warnings
@@ -11,14 +12,49 @@ from pathlib import Path
 import numpy as np
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with glvol's error format: one line on stderr, exit code 2 (subcommands inherit it)."""
+
+    def error(self, message):
+        self.exit(2, f"glvol: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def _number(kind, lo=None, hi=None, lo_open=False):
+    """An argparse ``type``: an int or a finite float, optionally in [lo, hi] (lo excluded when lo_open)."""
+    name = "an integer" if kind is int else "a finite number"
+    bounds = "" if lo is None else f" {'>' if lo_open else '>='} {lo:g}"
+    bounds += "" if hi is None else f"{' and' if bounds else ''} <= {hi:g}"
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {name}{bounds}, got {text!r}") from None
+        if (kind is float and not math.isfinite(value)) or (lo is not None and (value < lo or lo_open and value == lo)) \
+                or (hi is not None and value > hi):
+            raise argparse.ArgumentTypeError(f"expected {name}{bounds}, got {text!r}")
+        return value
+
+    parse.__name__ = "integer" if kind is int else "number"  # what argparse names in its messages
+    return parse
+
+
+def _ray_budget(text: str) -> float:
+    """``--rays N``: a share of the pixels in (0, 1], or a whole number of rays > 1."""
+    value = _number(float, lo=0.0, lo_open=True)(text)
+    if value > 1 and not value.is_integer():
+        raise argparse.ArgumentTypeError(f"a ray count above 1 must be a whole number (or give a share <= 1), got {text!r}")
+    return value
+
+
 def _backend_arg(p):
     p.add_argument("--backend", choices=["auto", "egl", "osmesa"], default=None,
                    help="OpenGL backend (default: GLVOL_BACKEND or auto = EGL, then OSMesa)")
 
 
 def _viewport_args(p):
-    p.add_argument("--width", type=int, help="viewport width in pixels")
-    p.add_argument("--height", type=int, help="viewport height in pixels")
+    p.add_argument("--width", type=_number(int, lo=1), help="viewport width in pixels")
+    p.add_argument("--height", type=_number(int, lo=1), help="viewport height in pixels")
 
 
 def _render_args(p):
@@ -27,13 +63,13 @@ def _render_args(p):
     p.add_argument("--renderer", choices=["fraglist", "depthpeel"], default="fraglist",
                    help="single-pass fragment lists (default) or the depth-peeling baseline")
     _render_option_args(p)
-    p.add_argument("--repeat", type=int, default=1, help="render N times and report the median frame time")
+    p.add_argument("--repeat", type=_number(int, lo=1), default=1, help="render N times and report the median frame time")
     p.add_argument("--print-shader", action="store_true", help="write the final ray-kernel GLSL to stdout")
     p.add_argument("--bits", type=int, choices=[8, 16], default=8, help="PNG bits per channel")
-    p.add_argument("--rays", type=float, metavar="N",
+    p.add_argument("--rays", type=_ray_budget, metavar="N",
                    help="adaptive sampling (thesis Ch. 4): trace only N rays (a share of the pixels if N <= 1), "
                         "highest feature/pattern priority first, and reconstruct the rest")
-    p.add_argument("--threshold", type=float, metavar="T",
+    p.add_argument("--threshold", type=_number(float), metavar="T",
                    help="adaptive sampling in threshold mode: rays with priority above T (-alpha_00) and every "
                         "primary feature pixel")
     p.add_argument("--feature-buffer", metavar="PATH", help="adaptive: also write the feature buffer image")
@@ -49,7 +85,7 @@ def _render_option_args(p):
     group = p.add_argument_group("render options", "RenderOptions fields, over the scene file's [render] table "
                                                    "(or the demo's options); the defaults are RenderOptions'")
     k, layers = OPTIONS["max_fragments"], OPTIONS["max_layers"]
-    group.add_argument("--max-layers", type=int,
+    group.add_argument("--max-layers", type=_number(int),  # the range depends on the renderer: RenderOptions checks it
                        help=f"fraglist: K = max_fragments, fragments kept per pixel ({k.valid_values()}, default "
                             f"{k.default}); depthpeel: max_layers, layers peeled at most ({layers.valid_values()}, "
                             f"default {layers.default})")
@@ -65,17 +101,17 @@ def _render_option_args(p):
         elif spec.choices is not None:
             group.add_argument(flag, choices=spec.choices, help=help_text)
         else:
-            group.add_argument(flag, type=spec.kind, help=help_text)
+            group.add_argument(flag, type=_number(spec.kind), help=help_text)  # the range: RenderOptions checks it
 
 
 def _adaptive_args(p):
     p.add_argument("--priorities", metavar="KIND=P,...",
                    help="adaptive: feature priorities in [0, 1] over the defaults (contours, exterior_silhouette, "
                         "ridges, valleys, suggestive_contours, suggestive_highlights), e.g. ridges=0,valleys=0.5")
-    p.add_argument("--falloff-radius", type=float, help="adaptive: priority falloff around features, pixels (default 6)")
-    p.add_argument("--iso-level", type=float,
+    p.add_argument("--falloff-radius", type=_number(float, lo=0.0, lo_open=True), help="adaptive: priority falloff around features, pixels (default 6)")
+    p.add_argument("--iso-level", type=_number(float),
                    help="adaptive: iso-value of the volumes' feature meshes (default: from the histogram and TF)")
-    p.add_argument("--simplify-faces", type=int, help="adaptive: faces of the simplified iso-surfaces (default 20000)")
+    p.add_argument("--simplify-faces", type=_number(int, lo=1), help="adaptive: faces of the simplified iso-surfaces (default 20000)")
 
 
 def _sampler_options(args) -> dict:
@@ -134,7 +170,7 @@ def _render_and_write(scene, camera, options, args):
         if args.print_shader:
             sys.stdout.write(renderer.shader_source(camera))
         times = []
-        for _ in range(max(1, args.repeat)):
+        for _ in range(args.repeat):
             result = renderer.render(camera)
             times.append(result.timings_ms["total"])
         glvol.write_image(args.output, result.image, scene.background, bits=args.bits)
@@ -157,6 +193,7 @@ def _render_adaptive_and_write(scene, camera, options, args):
     from glvol.adaptive import AdaptiveSampler
     from glvol.errors import GlvolError
     from glvol.imageio import check_image_path
+    from glvol.io.files import atomic_outputs
 
     if args.renderer != "fraglist":
         raise GlvolError("adaptive sampling (--rays, --threshold) traces pixel lists: it needs --renderer fraglist")
@@ -166,21 +203,21 @@ def _render_adaptive_and_write(scene, camera, options, args):
         check_image_path(args.feature_buffer)
     pixels = camera.width * camera.height
     budget = None
-    if args.rays is not None:
-        if not args.rays > 0:
-            raise GlvolError(f"--rays must be > 0 (a count, or a share of the pixels <= 1), got {args.rays}")
+    if args.rays is not None:  # > 0 and finite, a whole number when > 1: checked by _ray_budget
         budget = int(round(args.rays * pixels)) if args.rays <= 1 else int(args.rays)
     renderer = glvol.FragmentListRenderer(scene, options, backend=args.backend)
     sampler = AdaptiveSampler(renderer, **_sampler_options(args))
     try:
         results = [sampler.render(camera, budget_rays=budget, threshold=args.threshold)
-                   for _ in range(max(1, args.repeat))]
+                   for _ in range(args.repeat)]
         result = results[-1]
-        glvol.write_image(args.output, result.image, scene.background, bits=args.bits)
-        if args.feature_buffer:
-            frame = sampler.feature_buffer.render(camera)
-            rgba = np.concatenate([frame.color / 255.0, np.ones(frame.color.shape[:2] + (1,))], axis=2)
-            glvol.write_image(args.feature_buffer, rgba, bits=8)
+        outputs = [args.output] + ([args.feature_buffer] if args.feature_buffer else [])
+        with atomic_outputs(outputs) as temps:  # the image and the feature buffer: both or neither
+            glvol.write_image(temps[0], result.image, scene.background, bits=args.bits)
+            if args.feature_buffer:
+                frame = sampler.feature_buffer.render(camera)
+                rgba = np.concatenate([frame.color / 255.0, np.ones(frame.color.shape[:2] + (1,))], axis=2)
+                glvol.write_image(temps[1], rgba, bits=8)
     finally:
         sampler.release()
         renderer.release()
@@ -351,7 +388,7 @@ def cmd_register(args):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="glvol", description="Ray-based medical image generation with OpenGL 4.3 compute shaders.")
+    parser = _Parser(prog="glvol", description="Ray-based medical image generation with OpenGL 4.3 compute shaders.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("render", help="render a TOML scene file")
@@ -366,14 +403,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("orbit", help="a rotating camera at a guaranteed frame time (adaptive sampling, thesis 4.4)")
     p.add_argument("scene", nargs="?", help="scene file (.toml); or --demo")
     p.add_argument("--demo", action="store_true", help="orbit the built-in demo scene")
-    p.add_argument("--target-ms", type=float, required=True, help="frame time to hold, ms")
+    p.add_argument("--target-ms", type=_number(float, lo=0.0, lo_open=True), required=True, help="frame time to hold, ms")
     p.add_argument("--schedule", choices=["hard", "reactive"], default="hard",
                    help="hard: ray batches until the deadline; reactive: alpha_00 steered by the frame times")
-    p.add_argument("--frames", type=int, default=200, help="frames of the orbit (default 200)")
-    p.add_argument("--step", type=float, default=1.8, help="degrees per frame about the camera's up (default 1.8)")
-    p.add_argument("--still", type=int, default=0, help="frames at the last view afterwards (progressive refinement)")
+    p.add_argument("--frames", type=_number(int, lo=1), default=200, help="frames of the orbit (default 200)")
+    p.add_argument("--step", type=_number(float), default=1.8, help="degrees per frame about the camera's up (default 1.8)")
+    p.add_argument("--still", type=_number(int, lo=0), default=0, help="frames at the last view afterwards (progressive refinement)")
     p.add_argument("-o", "--output", metavar="DIR", help="write frames as DIR/frame_NNNN.png")
-    p.add_argument("--every", type=int, default=1, help="with -o: write every N-th frame (default 1; 0 none)")
+    p.add_argument("--every", type=_number(int, lo=0), default=1, help="with -o: write every N-th frame (default 1; 0 none)")
     p.add_argument("--compare", action="store_true", help="also render each frame in full and report the SSIM")
     p.add_argument("--json", metavar="PATH", help="per-frame stats and the deadline report as JSON")
     _viewport_args(p)
@@ -393,7 +430,7 @@ def build_parser() -> argparse.ArgumentParser:
                                        "NumPy, ...), keeping its affine; prints what it wrote")
     p.add_argument("input", help="volume file or DICOM folder")
     p.add_argument("output", help="output volume: .nii, .nii.gz, .nrrd, .mha or .npz")
-    p.add_argument("--spacing", type=float, nargs=3, metavar=("DX", "DY", "DZ"),
+    p.add_argument("--spacing", type=_number(float, lo=0.0, lo_open=True), nargs=3, metavar=("DX", "DY", "DZ"),
                    help="voxel size in mm of an input without geometry (.npy)")
     p.add_argument("--series", metavar="UID", help="SeriesInstanceUID, for a DICOM folder with several series")
     p.add_argument("--json", action="store_true")
@@ -420,7 +457,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("register", help="2D/3D registration of a CT to X-rays (L-BFGS on image pyramids)")
     p.add_argument("--ct", required=True, help="CT in HU: any volume file glvol reads (glvol info FILE), or a DICOM folder")
-    p.add_argument("--ct-spacing", type=float, nargs=3, metavar=("DX", "DY", "DZ"),
+    p.add_argument("--ct-spacing", type=_number(float, lo=0.0, lo_open=True), nargs=3, metavar=("DX", "DY", "DZ"),
                    help="voxel size in mm of a CT file without geometry (.npy)")
     p.add_argument("--ct-series", metavar="UID", help="SeriesInstanceUID, for a DICOM folder with several series")
     p.add_argument("--xray", action="append", required=True, help="X-ray image (.exr, .png, .dcm); repeat per view")
@@ -433,8 +470,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overlays", metavar="DIR", help="write the final DRR over each X-ray as PNG into DIR")
     p.add_argument("--gradient", choices=["trilinear", "central", "precomputed", "numeric"], default="trilinear",
                    help="adjoint volume gradient (AD) or numeric central differences (NA); default trilinear")
-    p.add_argument("--levels", type=int, default=5, help="pyramid levels (default 5)")
-    p.add_argument("--ct-sigma", type=float, default=0.0, help="Gaussian smoothing of the CT in mm (default 0)")
+    p.add_argument("--levels", type=_number(int, lo=1), default=5, help="pyramid levels (default 5)")
+    p.add_argument("--ct-sigma", type=_number(float, lo=0.0), default=0.0, help="Gaussian smoothing of the CT in mm (default 0)")
     p.add_argument("--target-kind", choices=["log", "raw"], default="log",
                    help="log: attenuation-bright X-rays (D = 1 - NCC); raw: intensities (D = NCC + 1)")
     p.add_argument("--resample", action="store_true", help="resample each X-ray to its C-arm's detector size")
@@ -448,7 +485,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     from glvol.errors import GlvolError
 
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error, already printed as one line (2)
+        return exc.code
     with warnings.catch_warnings():
         warnings.simplefilter("default")
         warnings.showwarning = lambda m, *a, **k: print(f"glvol: warning: {m}", file=sys.stderr)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import GlvolError
-from .io.files import atomic_output
+from .io.files import atomic_output, check_output_path
 
 IMAGE_SUFFIXES = (".png", ".exr")
 
@@ -23,7 +23,7 @@ def over_background(image: np.ndarray, background=(0.0, 0.0, 0.0)) -> np.ndarray
 
 def check_image_path(path) -> Path:
     """``path`` as a Path if glvol can write that image type, else GlvolError."""
-    path = Path(path)
+    path = check_output_path(path)  # a folder, a parent that is a file, an unwritable folder: one clear error
     if path.suffix.lower() not in IMAGE_SUFFIXES:
         raise GlvolError(f"unsupported image type {path.name!r}; use one of {IMAGE_SUFFIXES}")
     return path

@@ -163,7 +163,9 @@ def test_render_adaptive_option_errors(glctx, tmp_path, capsys):
     assert main(["render", CSG_CUT, "-o", out, "--rays", "100", "--priorities", "contours"]) == 2
     assert "KIND=P" in error_line(capsys.readouterr().err)
     assert main(["render", CSG_CUT, "-o", out, "--rays", "-1"]) == 2
-    assert "--rays must be > 0" in error_line(capsys.readouterr().err)
+    assert "argument --rays: expected a finite number > 0, got '-1'" in error_line(capsys.readouterr().err)
+    assert main(["render", CSG_CUT, "-o", out, "--rays", "1.5"]) == 2  # neither a share <= 1 nor a count
+    assert "a ray count above 1 must be a whole number" in error_line(capsys.readouterr().err)
     assert not pathlib.Path(out).exists()
 
 
@@ -276,10 +278,8 @@ def test_output_with_bad_suffix(glctx, tmp_path, capsys):
 
 
 def test_bad_arguments_exit_2(capsys):
-    with pytest.raises(SystemExit) as info:
-        main(["render", CSG_CUT, "-o", "out.png", "--mode", "xray"])
-    assert info.value.code == 2
-    assert "invalid choice" in capsys.readouterr().err
+    assert main(["render", CSG_CUT, "-o", "out.png", "--mode", "xray"]) == 2
+    assert "invalid choice" in error_line(capsys.readouterr().err)
 
 
 def test_console_entry_as_subprocess(tmp_path):
@@ -362,3 +362,32 @@ def test_render_with_precomputed_gradients_matches_central(glctx, tmp_path):
     assert main(["render", scene, "-o", str(b), "--width", "32", "--height", "32", "--gradients", "precomputed"]) == 0
     diff = np.abs(read_exr(a) - read_exr(b))
     assert diff.max() < 0.05 and diff.mean() < 1e-3  # float16 gradients: the same shading up to rounding
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["render", CSG_CUT, "-o", "x.png", "--width", "0"], "argument --width: expected an integer >= 1, got '0'"),
+    (["render", CSG_CUT, "-o", "x.png", "--repeat", "0"], "argument --repeat: expected an integer >= 1, got '0'"),
+    (["render", CSG_CUT, "-o", "x.png", "--rays", "inf"], "argument --rays: expected a finite number > 0, got 'inf'"),
+    (["render", CSG_CUT, "-o", "x.png", "--step-factor", "nan"], "argument --step-factor: expected a finite number"),
+    (["orbit", CSG_CUT, "--target-ms", "-5"], "argument --target-ms: expected a finite number > 0"),
+    (["render"], "the following arguments are required: scene, -o/--output"),
+    (["no-such-command"], "invalid choice: 'no-such-command'"),
+])
+def test_bad_command_line_values_are_one_error_line_before_any_work(argv, message, capsys):
+    assert main(argv) == 2
+    assert message in error_line(capsys.readouterr().err)
+
+
+def test_an_output_that_is_a_folder_is_refused_before_rendering(tmp_path, capsys):
+    assert main(["render", CSG_CUT, "-o", str(tmp_path), "--width", "8", "--height", "8"]) == 2
+    assert "is a folder; give a file name" in error_line(capsys.readouterr().err)
+
+
+def test_adaptive_image_and_feature_buffer_are_written_both_or_neither(glctx, tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    out = tmp_path / "out.png"
+    argv = ["render", CSG_CUT, "-o", str(out), "--width", "16", "--height", "16", "--rays", "0.5",
+            "--feature-buffer", str(tmp_path / "file" / "features.png")]
+    assert main(argv) == 2
+    assert "is a file, not a folder" in error_line(capsys.readouterr().err)
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["file"]

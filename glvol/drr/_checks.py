@@ -91,8 +91,13 @@ def parse_json(text_or_path, what: str):
         path = os.fspath(text_or_path)
         if not os.path.exists(path):
             raise SceneError(f"{what}: {path!r} is neither JSON text nor an existing file")
-        with open(path, encoding="utf-8") as f:
-            text = f.read()
+        try:
+            with open(path, encoding="utf-8") as f:
+                text = f.read()
+        except UnicodeDecodeError:
+            raise SceneError(f"{what}: {path!r} is not a JSON text file (not UTF-8 text)") from None
+        except OSError as exc:
+            raise SceneError(f"{what}: {path!r} cannot be read: {exc.strerror or exc}") from None
     else:
         text = text_or_path
     try:

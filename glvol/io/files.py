@@ -65,23 +65,41 @@ def atomic_output(path, suffixes=None):
         See :func:`check_output_path`; also when the disk is full or writing fails
         with any other ``OSError`` (the message names ``path``).
     """
-    path = check_output_path(path, suffixes)
+    with atomic_outputs([path], suffixes) as (tmp,):
+        yield tmp
+
+
+@contextlib.contextmanager
+def atomic_outputs(paths, suffixes=None):
+    """:func:`atomic_output` for several files written together: all of them or none.
+
+    Every path is checked before the caller writes anything; the temp files are renamed
+    to their targets only after the caller's block returned.
+    """
+    paths = [check_output_path(p, suffixes) for p in paths]
+    temps = []
+    current = paths[0]
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        for current in paths:
+            temps.append(_temp_beside(current))
+        yield list(temps)
+        for current, tmp in zip(paths, temps):
+            os.replace(tmp, current)
     except OSError as exc:
-        raise OutputPathError(f"{path}: cannot create folder {path.parent}: {exc.strerror}") from None
+        reason = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+        raise OutputPathError(f"{current}: cannot write: {reason}") from None
+    finally:
+        for tmp in temps:
+            if tmp.exists():
+                tmp.unlink()
+
+
+def _temp_beside(path: Path) -> Path:
+    """A new hidden file in ``path``'s folder (created with it) that ends in ``path``'s full suffix."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     name = path.name
     dot = name.find(".", 1)
     suffix = name[dot:] if dot > 0 else ""
     fd, tmp_name = tempfile.mkstemp(prefix=f".{name}.", suffix=f".tmp{suffix}", dir=path.parent)
     os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except OSError as exc:
-        reason = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
-        raise OutputPathError(f"{path}: cannot write: {reason}") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    return Path(tmp_name)
