@@ -1,17 +1,16 @@
 """``glvol bench drr``: the accuracy-against-time rows and the peers rows (small cases only)."""
-import numpy as np
-
 from glvol.bench import drr as bench
-from glvol.drr import AttenuationVolume
+from glvol.drr import AIR_BORDER_VOXELS, AttenuationVolume
 from glvol.drr.gpu import DrrRenderer
 from glvol.phantoms import pelvis_ct
 
 
 def test_accuracy_rows_rank_the_gradients(glctx):
-    """On an air-padded 24³ pelvis at 16²: AD trilinear is the float64 gradient to float32 precision,
-    the smoothed AD gradients are within 30 % (measured 20 % at 10 mm voxels), and NA is worst at the smallest h (float32 cancellation)."""
-    volume = bench._air_padded(AttenuationVolume.from_hu(pelvis_ct((24, 24, 24), 10.0)))
-    assert volume.shape == (28, 28, 28) and np.all(volume.mu[:2] == 0.0) and np.all(volume.mu[:, :, -2:] == 0.0)
+    """On a 24³ pelvis (tissue on its z faces: sampled with its air border) at 16²: AD trilinear is the float64
+    gradient to float32 precision, the smoothed AD gradients are within 30 % (measured 20 % at 10 mm voxels), and
+    NA is worst at the smallest h (float32 cancellation)."""
+    volume = AttenuationVolume.from_hu(pelvis_ct((24, 24, 24), 10.0))
+    assert volume.mu[:, :, 0].max() > 0.0 and volume.with_air_border().shape[2] == 24 + 2 * AIR_BORDER_VOXELS
     renderer = DrrRenderer(volume, glctx)
     try:
         rows = bench.accuracy(renderer, bench._view(16, 280.0), 10.0, repeats=1)

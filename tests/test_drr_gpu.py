@@ -24,9 +24,8 @@ import numpy as np
 import pytest
 
 import glvol.ad as ad
-from glvol.drr import (AttenuationVolume, CArm, Pose, carm_orientation, cost, cost_gradient, drr, ncc,
-                       ray_box_intervals, simulate_xray, trilinear)
-from glvol.drr.contributions import volume_gradient_at
+from glvol.drr import AttenuationVolume, CArm, Pose, carm_orientation, cost, cost_gradient, drr, ncc, simulate_xray
+from glvol.drr import contributions
 from glvol.drr.gpu import DrrRenderer, similarity
 from glvol.errors import SceneError, SimilarityError
 from glvol.gl.shader import GLSL_ROOT
@@ -62,60 +61,10 @@ def problem(glctx):
     renderer.release()
 
 
-def ncc_seed(image, target, mask, kind):
-    """float64 dD/dI per pixel (Eq. 5.4 differentiated), 0 outside Ω."""
-    a, b = image[mask], target[mask]
-    da, db = a - a.mean(), b - b.mean()
-    s_ii, s_jj = da @ da, db @ db
-    r = (da @ db) / np.sqrt(s_ii * s_jj)
-    seed = np.zeros_like(image)
-    seed[mask] = (1.0 if kind == "raw" else -1.0) * (db / np.sqrt(s_ii * s_jj) - r * da / s_ii)
-    return seed
-
-
 def chain_rule_reference(vol, views, targets, pose, step, mode, kind="log"):
-    """float64 numpy dE/dx with the adjoint's "central" or "precomputed" volume gradient on Alg. 3's samples.
-
-    dE/dx_j = Σ_p dD/dI_p · d Σ_k ∇μ(p_k) · ∂p_k/∂x_j, ∂p/∂x_j from the pose's voxel_from_world
-    matrix; ∇μ per voxel: "central" (μ(p + e_a) − μ(p − e_a)) / 2 of the trilinear μ (clamp-to-edge),
-    "precomputed" the trilinear interpolation of numpy.gradient(μ) (one-sided at the border),
-    "trilinear" the exact derivative of the trilinear interpolant (its cell's 8 voxels, as
-    glsl/ad/volume_gradient.glsl).
-    """
-    voxel_from_volume = np.linalg.inv(vol.object_from_voxel)
-    gradient_volumes = np.gradient(vol.mu)  # d μ / d voxel along i, j, k
-
-    def voxel_from_world(x):
-        return voxel_from_volume @ pose.with_x(x).volume_from_world()
-
-    grad = np.zeros(6)
-    for view, target in zip(views, targets):
-        image = drr(vol, view, pose, step)
-        seed = ncc_seed(image.line_integral, target, image.mask, kind).reshape(-1)
-        rays = ray_box_intervals(vol, view, pose)
-        origins, directions, _ = view.rays()
-        k_first = np.ceil(rays["s_in"].reshape(-1) / step - 0.5).astype(np.int64)
-        k_end = np.ceil(rays["s_out"].reshape(-1) / step - 0.5).astype(np.int64)
-        counts = np.where(rays["hit"].reshape(-1), np.maximum(k_end - k_first, 0), 0)
-        owner = np.repeat(np.arange(counts.size), counts)  # pixel of each sample
-        k = np.arange(owner.size) - np.repeat(np.cumsum(counts) - counts, counts) + k_first[owner]
-        s = (k + 0.5) * step
-        q_world = origins.reshape(-1, 3)[owner] + s[:, None] * directions.reshape(-1, 3)[owner]
-        m = voxel_from_world(pose.x)
-        p = q_world @ m[:3, :3].T + m[:3, 3]
-        if mode == "central":
-            g_mu = np.stack([(trilinear(vol.mu, p + e) - trilinear(vol.mu, p - e)) / 2.0 for e in np.eye(3)], axis=1)
-        elif mode == "precomputed":
-            g_mu = np.stack([trilinear(g, p) for g in gradient_volumes], axis=1)
-        else:
-            g_mu = volume_gradient_at(vol.mu, p, "trilinear")
-        for j in range(6):
-            e = np.zeros(6)
-            e[j] = 1e-6
-            dm = (voxel_from_world(pose.x + e) - voxel_from_world(pose.x - e)) / 2e-6
-            dp = q_world @ dm[:3, :3].T + dm[:3, 3]
-            grad[j] += step * np.sum(seed[owner] * np.sum(g_mu * dp, axis=1))
-    return grad
+    """float64 numpy dE/dx with the adjoint's volume gradient ``mode`` on Alg. 3's samples:
+    Σ_p dD/dI_p dI_p/dx + dD/dω_p dω_p/dx (glvol.drr.contributions, its module docstring)."""
+    return contributions.gradient(vol, views, targets, pose, step, mode, kind)
 
 
 # ---- forward DRR ------------------------------------------------------------------------------
@@ -151,8 +100,10 @@ def test_very_small_and_very_large_steps(problem, step_mm, n):
 
 
 def test_rays_tangent_to_the_volume_box(glctx):
-    """The principal ray lies in the face x = 0 of a constant box: it is inside (closed slab), as in the reference."""
-    vol = AttenuationVolume.box((16, 16, 16), 4.0, 0.02, centre=(32.0, 0.0, 0.0))  # x in [0, 64] mm
+    """The principal ray lies in the face x = 0 of a constant box (x in [0, 64] mm, tissue up to the face): it
+    is sampled (the air border's ramp, μ/2 at the face) but has Ω's weight 0 (no depth into the box); the rays
+    beside it agree with the reference too."""
+    vol = AttenuationVolume.box((16, 16, 16), 4.0, 0.02, centre=(32.0, 0.0, 0.0))
     view = CArm((33, 33), (4.0, 4.0), 1000.0, 750.0, principal_point_px=(16.5, 16.5))  # beam along +z
     ref = drr(vol, view, Pose(), 1.0)
     renderer = DrrRenderer(vol, glctx)
@@ -160,11 +111,14 @@ def test_rays_tangent_to_the_volume_box(glctx):
         gpu = renderer.render(view, Pose(), 1.0)
     finally:
         renderer.release()
-    assert ref.mask[16, 16] and not ref.mask[16, 15]  # column 16's rays graze x = 0
-    assert np.all(np.isfinite(gpu.line_integral))
-    np.testing.assert_array_equal(gpu.mask, ref.mask)
+    assert np.all(np.isfinite(gpu.line_integral)) and np.all(np.isfinite(gpu.weight))
+    np.testing.assert_allclose(gpu.weight, ref.weight, rtol=0, atol=1e-5)
     np.testing.assert_allclose(gpu.line_integral, ref.line_integral, rtol=1e-5, atol=1e-7)
-    assert gpu.line_integral[16, 16] == pytest.approx(0.02 * 64.0, rel=0.02)  # the whole 64 mm chord
+    assert ref.weight[16, 16] == 0.0 and ref.weight[16, 17] == 1.0  # column 16's rays graze x = 0
+    assert gpu.line_integral[16, 16] == pytest.approx(0.01 * 64.0, rel=0.02)  # μ/2 along the 64 mm chord
+    assert gpu.line_integral[16, 20] == pytest.approx(0.02 * 64.0, rel=0.02)  # a ray through the tissue
+    certain = np.abs(ref.weight) > 1e-4  # Ω where float32 rounding cannot move a weight across 0
+    np.testing.assert_array_equal(gpu.mask[certain], ref.mask[certain])
 
 
 def test_volume_partly_and_wholly_off_the_detector(problem):
@@ -334,7 +288,9 @@ def test_glvol_ad_emit_prints_the_drr_adjoint():
 @pytest.mark.parametrize("offset", [(-5.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.1, 0.0, 0.0)])
 def test_fig_5_2_object_gradient_points_back_and_other_components_vanish(glctx, offset):
     """Thesis Fig. 5.2, μ = 1 − max(|x|, |y|, |z|): moved in −x, ∂E/∂t_x > 0; rotated about z, ∂E/∂φ
-    has the sign of the rotation; by the object's symmetry the other components are ~0 (totals; no per-pixel images)."""
+    has the sign of the rotation; by the object's mirror symmetry the components t_y, φ, ψ (moved) and t_x, t_y, θ, ψ
+    (rotated) are ~0; t_z and θ, which the perspective couples to t_x, are not (moved: θ 9.5 % of t_x per mm and
+    per 20 mrad, 1.6 % before Ω had its rim weight; totals here, the per-pixel images in tests/test_golden_drr.py)."""
     vol = pyramid_object(n=32, half_size_mm=50.0, mu_max=0.02)
     views = [small_carm(n=32, spacing=5.0, world_from_carm=np.eye(4))]  # beam along +z: φ rotates in the image plane
     truth = Pose()
@@ -347,8 +303,10 @@ def test_fig_5_2_object_gradient_points_back_and_other_components_vanish(glctx, 
     k = int(np.flatnonzero(offset)[0])
     scaled = g * np.array([1.0, 1.0, 1.0, 0.02, 0.02, 0.02])  # per mm and per 20 mrad (1 mm at 50 mm)
     assert g[k] * offset[k] > 0
-    others = np.delete(scaled, k)
-    assert np.all(np.abs(others) < 0.05 * abs(scaled[k])), g
+    symmetric = {0: [1, 3, 5], 3: [0, 1, 4, 5]}[k]
+    assert np.all(np.abs(scaled[symmetric]) < 1e-3 * abs(scaled[k])), g
+    coupled = [j for j in range(6) if j != k and j not in symmetric]  # t_z, θ through the perspective
+    assert np.all(np.abs(scaled[coupled]) < 0.15 * abs(scaled[k])), g
 
 
 @pytest.mark.parametrize("header", sorted(p.name for p in (GLSL_ROOT / "drr").glob("*.glsl")))

@@ -2,10 +2,12 @@
 
 Each case compares DrrRenderer.gradient_contributions ("central", the thesis' volume gradient)
 with glvol.drr.contributions.gradient_contributions on the same discretization, pixel by pixel:
-max |Δc_k| / max |c_k| per component. Measured on llvmpipe (pelvis 24³ at 8 mm, 20 × 13 view):
-volume half off the detector 8e-6, angles of 100 rad 2.1e-5, d = 0.8 mm 2.1e-5, d = 500 mm (0
-or 1 sample per ray) 1.3e-5, θ = 90° 9e-6. The 20 × 13 detector is no multiple of the 8 × 8
-tiles: the per-invocation rows map to pixels by column and row.
+max |Δc_k| / max |c_k| per component. Measured on llvmpipe (pelvis 24³ at 8 mm, 20 × 13 view; the
+pelvis ends in tissue on its z faces, so the contributions include Ω's rim term, docs/drr.md):
+volume half off the detector 4.3e-5, angles of 100 rad 8e-5 (the rim term, whose dω/dx is steep, of
+float32 sines of 100 rad), d = 0.8 mm 2.2e-5, d = 500 mm (0 or 1 sample per ray) 1.2e-5, θ = 90°
+6.2e-6 (before the rim term: 8e-6, 2.1e-5, 2.1e-5, 1.3e-5, 9e-6). The 20 × 13 detector is no
+multiple of the 8 × 8 tiles: the per-invocation rows map to pixels by column and row.
 
 A flat DRR (here: a volume of air, I ≡ 0 over Ω) has no NCC (0/0): similarity and
 gradient_contributions raise SimilarityError before the adjoint runs, never NaN. The

@@ -5,7 +5,7 @@ import time
 import numpy as np
 import pytest
 
-from glvol.drr import (DEFAULT_SPECTRUM, AttenuationVolume, CArm, Pose, Spectrum, capture_range, carm_orientation,
+from glvol.drr import (AIR_BORDER_VOXELS, DEFAULT_SPECTRUM, AttenuationVolume, CArm, Pose, Spectrum, capture_range, carm_orientation,
                        cost, cost_gradient, distance, drr, hu_to_mu, log_convert, mtre, mu_water, ncc,
                        ray_box_intervals, roi_points, rotation_matrix, sample_offsets, sample_starts,
                        simulate_xray, trilinear)
@@ -238,35 +238,84 @@ def _box_chords(carm, pose, half_extent):
     return np.maximum(s_out - s_in, 0.0)
 
 
+def _air_bordered_box_integrals(carm, pose, vol):
+    """Exact ∫ μ ds per pixel of a constant box in air, sampled trilinearly (docs/drr.md, "Volumes that end in
+    tissue"): along each voxel axis the field is 1 between the first and last voxel centres and falls linearly
+    to 0 one voxel beyond, μ times the product of the three; a cubic in s between the 12 planes where a factor
+    bends, so Simpson's rule between them is exact."""
+    mu = float(vol.mu.max())
+    origins, directions, lengths = carm.rays()
+    m = np.linalg.inv(vol.object_from_voxel) @ pose.volume_from_world()
+    o = origins @ m[:3, :3].T + m[:3, 3]
+    w = directions @ m[:3, :3].T
+    n = np.asarray(vol.shape, dtype=np.float64)
+    out = np.zeros(carm.shape)
+    for pixel in np.ndindex(carm.shape):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bends = np.concatenate([(plane - o[pixel]) / w[pixel] for plane in (-1.0, 0.0, n - 1.0, n)])
+        s = np.unique(np.concatenate([[0.0, lengths[pixel]], np.clip(bends[np.isfinite(bends)], 0.0, lengths[pixel])]))
+        a, b = s[:-1], s[1:]
+
+        def field(t):
+            p = o[pixel] + t[:, None] * w[pixel]
+            return np.prod(np.clip(np.minimum(p + 1.0, n - p), 0.0, 1.0), axis=1)
+
+        out[pixel] = mu * np.sum((b - a) / 6.0 * (field(a) + 4.0 * field((a + b) / 2.0) + field(b)))
+    return out
+
+
 @pytest.mark.parametrize("step_mm", [2.0, 0.5])
-def test_constant_box_drr_is_mu_times_chord(step_mm):
+def test_constant_box_drr_converges_to_the_integral_of_the_air_bordered_box(step_mm):
+    """A box of tissue ends in tissue on every face: the DRR samples it with its air border, whose field is 0 on
+    the sampled box faces, so Alg. 3's midpoint sum converges like d² (the integrand is continuous; clamp-to-edge
+    up to the face gave entry and exit errors up to μ d)."""
     mu = 0.02
     vol = AttenuationVolume.box((30, 24, 20), 3.0, mu)  # a 90 x 72 x 60 mm box centred on the origin
     pose = Pose((3.0, -4.0, 2.0, 0.3, -0.2, 0.5))  # rotated about the origin, then moved
     carm = small_carm(n=48)
     image = drr(vol, carm, pose, step_mm)
-    chord = _box_chords(carm, pose, np.array([45.0, 36.0, 30.0]))
-    # Alg. 3 puts samples at (k + 1/2) d from the source: a chord L holds floor(L/d) or ceil(L/d) of them
-    assert np.max(np.abs(image.line_integral - mu * chord)) <= mu * step_mm * (1 + 1e-9)
-    assert np.max(np.abs(image.samples * step_mm - chord)) < step_mm + 1e-9
-    inside = chord > 4 * step_mm
+    exact = _air_bordered_box_integrals(carm, pose, vol)
+    # measured max |error| 0.117 μ mm at d = 2 mm, 0.011 μ mm at d = 0.5 mm
+    assert np.max(np.abs(image.line_integral - exact)) <= 0.1 * mu * step_mm ** 2
+    # Alg. 3 puts samples at (k + 1/2) d from the source: the sampled box's chord L holds floor(L/d) or ceil(L/d)
+    sampled = _box_chords(carm, pose, np.array([45.0, 36.0, 30.0]) + AIR_BORDER_VOXELS * 3.0)
+    assert np.max(np.abs(image.samples * step_mm - sampled)) < step_mm + 1e-9
+    inside = exact > 4 * step_mm * mu
     assert inside.sum() > 200
-    error = (image.line_integral - mu * chord)[inside]
-    assert abs(error.mean()) < 0.1 * mu * step_mm  # no bias: midpoint samples (k + 1/2) d
-    assert np.abs(error).mean() < 0.45 * mu * step_mm  # random entry/exit phases: E|error| = d/3
+    assert abs((image.line_integral - exact)[inside].mean()) < 0.01 * mu * step_mm  # no bias
 
 
-def test_mask_is_the_set_of_rays_meeting_the_box():
+def test_air_border_keeps_the_line_integral_through_a_face():
+    """What the border changes in the image: the field falls to 0 over the voxel beyond the last centre instead of
+    stopping at the face, which holds the same ½ voxel · μ_edge, so a chord that crosses its faces away from the
+    box edges keeps μ × chord exactly; only rays that pass within a voxel of an edge or graze a face change."""
+    mu = 0.02
+    vol = AttenuationVolume.box((30, 24, 20), 3.0, mu)
+    pose = Pose((3.0, -4.0, 2.0, 0.3, -0.2, 0.5))
+    carm = small_carm(n=48)
+    change = _air_bordered_box_integrals(carm, pose, vol) - mu * _box_chords(carm, pose, np.array([45.0, 36.0, 30.0]))
+    hit = drr(vol, carm, pose, 2.0).mask
+    unchanged = np.abs(change[hit]) < 1e-9 * mu
+    # measured: 69 % of the rays unchanged, median 0, 99th percentile 1.2 μ mm, max 2.2 μ mm (chords 60-130 mm)
+    assert unchanged.mean() > 0.6
+    assert np.abs(change).max() < 3.0 * mu  # less than a voxel (3 mm) of μ
+
+
+def test_mask_is_the_set_of_rays_meeting_the_box_with_a_soft_rim():
     vol = AttenuationVolume.box((20, 20, 20), 4.0, 0.01)
     pose = Pose((60.0, 0.0, 0.0, 0.0, 0.0, 0.4))  # partly off the detector
     carm = small_carm(n=40)
     image = drr(vol, carm, pose, 1.0)
     chord = _box_chords(carm, pose, np.full(3, 40.0))
-    hits = chord > 1e-9
-    np.testing.assert_array_equal(image.mask, hits)
+    np.testing.assert_array_equal(image.mask, chord > 1e-9)
+    np.testing.assert_array_equal(image.weight > 0.0, image.mask)
     assert 0.1 < image.mask.mean() < 0.9
-    assert np.all(image.line_integral[~image.mask] == 0.0)
-    assert np.all(image.line_integral[chord > 2.0] > 0.0)
+    # samples cover the box and its two voxels of air: I = 0 only where the ray misses both
+    sampled = _box_chords(carm, pose, np.full(3, 40.0 + AIR_BORDER_VOXELS * 4.0))
+    assert np.all(image.line_integral[sampled < 1e-9] == 0.0)
+    assert np.all(image.line_integral[chord > 2.0] > 0.0)  # μ ≥ μ/2 in the box
+    rim = image.mask & (image.weight < 1.0)
+    assert 0 < rim.sum() < 0.2 * image.mask.sum()  # the rays that go less than 0.75 voxel deep
 
 
 def test_moving_the_volume_equals_moving_the_carm_the_other_way():

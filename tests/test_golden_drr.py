@@ -12,10 +12,15 @@ Signs: glvol returns ∇E. Fig. 5.2 and the issue describe the compensating dire
 ("translation in −x gives only positive contributions", "rotation gives a net negative ∂E/∂φ"),
 so here the translated object has c_tx ≤ 0 at every pixel and the rotated one Σ c_φ > 0.
 
+Ω's rim (the pixels whose ray grazes the box, 0 < ω < 1; docs/drr.md, "Volumes that end in tissue")
+adds dD/dω · dω/dx, a frame around the object the thesis' figure does not have.
+
 Measured (llvmpipe, 32³ object, 48² detector, d = 1.5 mm): GPU vs float64 per pixel, max
-|Δc_k| / max |c_k| ≤ 9e-5 (largest for the near-zero θ, ψ images), 1.5e-5 over all components;
-translation: Σ of the positive c_tx 1.2e-5 of Σ |c_tx|; rotation: positive c_φ sum to 22 × the
-negative ones; the other components, per mm and per 20 mrad (1 mm at 50 mm), ≤ 2 % of the main one.
+|Δc_k| / max |c_k| ≤ 3.3e-5 (largest for the near-zero θ, ψ images), 1.3e-5 over all components;
+translation: off the rim, Σ of the positive c_tx 2.9e-5 of Σ |c_tx|, the rim 11 % of Σ |c_tx|;
+rotation: positive c_φ sum to 12 × the negative ones; per mm and per 20 mrad (1 mm at 50 mm), the
+components that vanish by symmetry < 1e-6 of the main one, those the perspective couples to it
+(θ and t_z moved, t_z rotated) 11 %, 0.2 % and 1.1 %.
 """
 import numpy as np
 import pytest
@@ -70,14 +75,19 @@ def test_fig_5_2_signs_and_symmetry(fig_5_2):
     """The statements of Fig. 5.2 on the per-pixel images (see the module docstring for the sign)."""
     gpu, _ = contributions(fig_5_2, "translation")
     c_tx = gpu.per_pixel[0]
-    assert c_tx[c_tx > 0].sum() < 1e-3 * np.abs(c_tx).sum()  # −∂E/∂t_x: only positive entries (1.2e-5 measured)
+    rim = gpu.mask & (gpu.weight < 1.0)  # Ω's rim: the rays that graze the box add dD/dω dω/dx (docs/drr.md)
+    inner = c_tx[~rim]
+    assert inner[inner > 0].sum() < 1e-3 * np.abs(inner).sum()  # −∂E/∂t_x: only positive entries (1.2e-5 measured)
+    assert np.abs(c_tx[rim]).sum() < 0.15 * np.abs(c_tx).sum()  # the rim: measured 11 % of Σ |c_tx|
     gpu_r, _ = contributions(fig_5_2, "rotation")
     c_phi = gpu_r.per_pixel[3]
     assert c_phi[c_phi > 0].sum() > 10.0 * -c_phi[c_phi < 0].sum()  # −∂E/∂φ: a prevalence of negative values
     for result, k in ((gpu, 0), (gpu_r, 3)):
         scaled = result.gradient * PER_MM
-        assert np.all(np.abs(np.delete(scaled, k)) < 0.05 * abs(scaled[k])), scaled
+        symmetric = {0: [1, 3, 5], 3: [0, 1, 4, 5]}[k]
+        coupled = [j for j in range(6) if j != k and j not in symmetric]  # t_z, θ: the perspective couples them
+        assert np.all(np.abs(scaled[coupled]) < 0.15 * abs(scaled[k])), scaled  # measured θ 11 % (moved)
         # components that vanish by the object's mirror symmetry have symmetric histograms
-        for j in {0: (1, 3, 5), 3: (0, 1, 4, 5)}[k]:
+        for j in symmetric:
             c = result.per_pixel[j]
             assert abs(c.sum()) < 1e-3 * np.abs(c).sum(), (k, j)

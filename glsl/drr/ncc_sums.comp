@@ -1,9 +1,10 @@
 #version 430
 // Per-work-group partial sums for NCC over Omega (thesis 5.3, Eq. 5.4), GPU parallel reduction.
-// With a = I - mean_i and b = J - mean_j over the pixels p in Omega, each work group writes
-//   ncc_partials[group * NCC_SUM_COUNT + (0..5)] = (|Omega|, sum a, sum b, sum a^2, sum b^2, sum a b)
+// With a = I - mean_i, b = J - mean_j and Omega's weight w (omega[], 1 but on the rim, 0 off
+// Omega; docs/drr.md), each work group writes
+//   ncc_partials[group * NCC_SUM_COUNT + (0..5)] = (sum w, sum w a, sum w b, sum w a^2, sum w b^2, sum w a b)
 // of the pixels it covers (grid-stride loop); the host adds the rows in float64. Run with
-// mean_i = mean_j = 0 for |Omega| and the means, then with the means for the centred sums
+// mean_i = mean_j = 0 for sum w and the means, then with the means for the centred sums
 // (two passes: no cancellation in float32).
 // Uniforms: pixel_count, mean_i, mean_j. Bindings: those of drr/ncc.glsl, BINDING_NCC_PARTIALS.
 // Defines: NCC_GROUP_SIZE, NCC_SUM_COUNT.
@@ -25,14 +26,14 @@ void main()
     uint stride = gl_NumWorkGroups.x * uint(NCC_GROUP_SIZE);
     for (uint p = gl_GlobalInvocationID.x; p < uint(pixel_count); p += stride) {
         float w = omega[p];
-        float a = w * (drr[p] - mean_i);
-        float b = w * (target[p] - mean_j);
+        float a = drr[p] - mean_i;
+        float b = target[p] - mean_j;
         sums[0] += w;
-        sums[1] += a;
-        sums[2] += b;
-        sums[3] += a * a;
-        sums[4] += b * b;
-        sums[5] += a * b;
+        sums[1] += w * a;
+        sums[2] += w * b;
+        sums[3] += w * a * a;
+        sums[4] += w * b * b;
+        sums[5] += w * a * b;
     }
 
     // tree sum over the work group (NCC_GROUP_SIZE is a power of two)

@@ -35,8 +35,15 @@ from ._checks import finite_float, positive_int, vector
 
 __all__ = [
     "WATER_MASS_ATTENUATION", "DEFAULT_EFFECTIVE_KEV", "mu_water", "hu_to_mu", "AttenuationVolume", "Spectrum",
-    "DEFAULT_SPECTRUM",
+    "DEFAULT_SPECTRUM", "AIR_BORDER_VOXELS",
 ]
+
+#: Layers of air (μ = 0) every DRR keeps on each face of the volume it samples, added where the
+#: volume has fewer (docs/drr.md, "Volumes that end in tissue"). With one layer μ is 0 on the
+#: sampled box's faces, so a sample entering or leaving the ray's range adds 0 and E(x) has no
+#: jumps; the second makes the thesis' smoothed volume gradients ("central", "precomputed") 0
+#: there too, and keeps every ray whose chord through the box is under 3 voxels in air.
+AIR_BORDER_VOXELS = 2
 
 #: Liquid water, photon energy (keV) -> mass attenuation coefficient μ/ρ (cm²/g), NIST (Hubbell & Seltzer).
 #: Every entry checked against "Water, Liquid" of NIST X-Ray Mass Attenuation Coefficients, Table 4.
@@ -138,6 +145,53 @@ class AttenuationVolume:
         m = np.diag([sp[0], sp[1], sp[2], 1.0])
         m[:3, 3] = c - sp * (np.asarray(shape) - 1) / 2.0
         return cls(np.full(shape, finite_float(mu, "AttenuationVolume.box mu"), dtype=np.float64), m)
+
+    def air_border_layers(self) -> np.ndarray:
+        """(3, 2) int: the layers of μ = 0 :meth:`with_air_border` adds on the low and high face of each axis —
+        :data:`AIR_BORDER_VOXELS` minus the layers of air the volume already has there (at least 0)."""
+        layers = np.zeros((3, 2), dtype=np.int64)
+        for axis in range(3):
+            slices = np.moveaxis(self.mu, axis, 0)
+            depth = range(min(AIR_BORDER_VOXELS, slices.shape[0]))
+            for end, index in ((0, lambda k: k), (1, lambda k: -1 - k)):
+                present = next((k for k in depth if np.any(slices[index(k)] != 0.0)), AIR_BORDER_VOXELS)
+                layers[axis, end] = AIR_BORDER_VOXELS - present
+        return layers
+
+    def with_air_border(self) -> "AttenuationVolume":
+        """The volume every DRR samples: this one with :data:`AIR_BORDER_VOXELS` layers of μ = 0 on
+        each face, added only where the volume's own outer layers are not already 0 (cached).
+
+        A CT cut off by its field of view has tissue on its first and last slices; sampled with
+        clamp-to-edge up to the box face, μ jumps from that tissue to nothing there, so the DRR of
+        Alg. 3 jumps whenever a sample enters or leaves a ray's range — the derivative of the ray's
+        clipping, which no pointwise gradient has (docs/drr.md, "Volumes that end in tissue"). With
+        the air layers the trilinear μ falls linearly to 0 over the voxel beyond the last slice and
+        is 0 on the sampled box's faces: the line integral through a face is unchanged (½ voxel ·
+        μ_edge on either side of the last voxel centre), only spread over one voxel instead of cut
+        at the face. The object frame is kept (``object_from_voxel`` shifted by the added layers),
+        so poses and positions are the same; a volume that already ends in two layers of air on
+        every face is returned as it is. Ω stays the projection of this volume's own box
+        (:meth:`box_in_air_border`).
+        """
+        cached = self.__dict__.get("_air_bordered")
+        if cached is not None:
+            return cached
+        layers = self.air_border_layers()
+        if not layers.any():
+            result = self
+        else:
+            shift = np.eye(4)
+            shift[:3, 3] = -layers[:, 0]  # voxel i of this volume is voxel i + added low layers of the result
+            result = AttenuationVolume(np.pad(self.mu, layers), self.object_from_voxel @ shift)
+        object.__setattr__(self, "_air_bordered", result)
+        return result
+
+    def box_in_air_border(self) -> tuple:
+        """(lo, hi), (3,) float each: this volume's box [−½, n − ½]³ in the voxel coordinates of
+        :meth:`with_air_border` (shifted by the layers added on the low faces)."""
+        low = self.air_border_layers()[:, 0].astype(np.float64)
+        return low - 0.5, low + np.asarray(self.shape, dtype=np.float64) - 0.5
 
     def downsampled(self, factors) -> "AttenuationVolume":
         """Block mean over ``factors`` voxels per axis (one volume-pyramid level, thesis 5.4.1).

@@ -4,12 +4,15 @@ The numpy counterpart of :meth:`glvol.drr.gpu.DrrRenderer.gradient_contributions
 discretization as :func:`glvol.drr.reference.drr` (Alg. 3). For one view, pixel p ∈ Ω and pose
 parameter x_k (chain rule of D(NCC(I(x), J)) through the ray sum of Eq. 5.3)::
 
-    c_k(p) = dD/dI_p · dI_p/dx_k,   dI_p/dx_k = d Σ_(s ∈ Ω_p) ∇μ(p_voxel(s)) · ∂p_voxel(s)/∂x_k
+    c_k(p) = dD/dI_p · dI_p/dx_k + dD/dω_p · dω_p/dx_k,
+    dI_p/dx_k = d Σ_(s ∈ Ω_p) ∇μ(p_voxel(s)) · ∂p_voxel(s)/∂x_k
     dD/dx_k = Σ_p c_k(p)
 
 where dD/dI_p is the closed-form NCC derivative (:func:`ncc_seed`), the sample set Ω_p is held
-fixed (it is piecewise constant in x, as in the GPU kernel), and ∇μ (per voxel) is, as the
-adjoint's ``volume_gradient`` option:
+fixed (the volume's air border makes every sample that enters or leaves it 0, so I_p is
+continuous and this is its derivative), the second term is the derivative of Ω's rim weight
+ω_p (:func:`ncc_weight_seed`, :func:`weight_derivative`; nonzero only on the rim, where the
+ray grazes the air border), and ∇μ (per voxel) is, as the adjoint's ``volume_gradient`` option:
 
 * ``"central"``: (μ(p + e_a) − μ(p − e_a)) / 2 of the trilinear μ, clamp-to-edge (the thesis');
 * ``"precomputed"``: the trilinear interpolation of ``numpy.gradient(μ)`` (one-sided at the
@@ -21,7 +24,8 @@ adjoint's ``volume_gradient`` option:
 
 ∂p_voxel/∂x_k comes from the pose's voxel-from-world matrix differentiated by central
 differences of 1e-6 (mm, rad): the matrix is a smooth product of sines and cosines, so this is
-exact to about 1e-10 relative.
+exact to about 1e-10 relative; dω_p/dx_k likewise from the rays' chords at x ± 1e-6 (smooth
+between the switches of the clipping slab, a set of measure zero).
 """
 from __future__ import annotations
 
@@ -31,10 +35,10 @@ from ..errors import SimilarityError
 from .attenuation import AttenuationVolume
 from .carm import CArm
 from .pose import Pose
-from .reference import TARGET_KINDS, drr, ncc, ray_box_intervals, sample_chunks, trilinear
+from .reference import TARGET_KINDS, drr, ncc_terms, ray_box_intervals, sample_chunks, trilinear
 from ._checks import finite_float
 
-__all__ = ["VOLUME_GRADIENTS", "ncc_seed", "volume_gradient_at", "gradient_contributions", "gradient", "FIG_5_2_OFFSETS",
+__all__ = ["VOLUME_GRADIENTS", "ncc_seed", "ncc_weight_seed", "volume_gradient_at", "weight_derivative", "gradient_contributions", "gradient", "FIG_5_2_OFFSETS",
            "FIG_5_2_STEP_MM", "fig_5_2_problem", "contribution_image", "component_image"]
 
 #: Volume-gradient modes of :func:`gradient_contributions` (those of glvol.ad's texture() adjoint).
@@ -43,19 +47,26 @@ VOLUME_GRADIENTS = ("central", "precomputed", "trilinear")
 MATRIX_STEP = 1e-6
 
 
+def _sign(target_kind: str, what: str) -> float:
+    """dD/dNCC: +1 for raw targets (D = NCC + 1), −1 for log targets (D = 1 − NCC)."""
+    if target_kind not in TARGET_KINDS:
+        raise SimilarityError(f"{what}: target_kind must be one of {TARGET_KINDS}, got {target_kind!r}")
+    return 1.0 if target_kind == "raw" else -1.0
+
+
 def ncc_seed(image, target, mask, target_kind: str = "log") -> np.ndarray:
     """dD/dI_p per pixel (Eq. 5.4 differentiated), 0 outside Ω.
 
-    With a = I − mean_I, b = J − mean_J over Ω, S_II = Σ a², S_JJ = Σ b²:
-    dNCC/dI_p = b_p / sqrt(S_II S_JJ) − NCC a_p / S_II, and dD/dNCC = −1 (log target, D = 1 − NCC)
-    or +1 (raw target, D = NCC + 1).
+    With Ω's weights ω (1 on a bool Ω) and a, b, S_II, S_JJ of :func:`glvol.drr.reference.ncc_terms`:
+    dNCC/dI_p = ω_p (b_p / sqrt(S_II S_JJ) − NCC a_p / S_II), and dD/dNCC = −1 (log target,
+    D = 1 − NCC) or +1 (raw target, D = NCC + 1).
 
     Parameters
     ----------
     image, target : (rows, columns) float
         I and J.
-    mask : (rows, columns) bool
-        Ω.
+    mask : (rows, columns) bool or float in [0, 1]
+        Ω, or its weights ω (:attr:`glvol.drr.DRR.weight`).
     target_kind : {"log", "raw"}
 
     Returns
@@ -67,16 +78,30 @@ def ncc_seed(image, target, mask, target_kind: str = "log") -> np.ndarray:
     glvol.errors.SimilarityError
         As :func:`glvol.drr.reference.ncc` (flat image, empty Ω), or an unknown ``target_kind``.
     """
-    if target_kind not in TARGET_KINDS:
-        raise SimilarityError(f"ncc_seed: target_kind must be one of {TARGET_KINDS}, got {target_kind!r}")
-    ncc(image, target, mask)  # the checks: shapes, empty Ω, flat images
-    a = np.asarray(image, np.float64)[mask]
-    b = np.asarray(target, np.float64)[mask]
-    da, db = a - a.mean(), b - b.mean()
-    s_ii, s_jj = da @ da, db @ db
-    r = (da @ db) / np.sqrt(s_ii * s_jj)
+    sign = _sign(target_kind, "ncc_seed")
+    t = ncc_terms(image, target, mask)
     seed = np.zeros(np.shape(image))
-    seed[mask] = (1.0 if target_kind == "raw" else -1.0) * (db / np.sqrt(s_ii * s_jj) - r * da / s_ii)
+    seed[t["inside"]] = sign * t["weight"] * (t["b"] / np.sqrt(t["s_ii"] * t["s_jj"]) - t["ncc"] * t["a"] / t["s_ii"])
+    return seed
+
+
+def ncc_weight_seed(image, target, weight, target_kind: str = "log") -> np.ndarray:
+    """dD/dω_p per pixel: the derivative of the weighted NCC by Ω's weights, 0 outside Ω.
+
+    Pixel p counts ω_p times in S_II, S_JJ, S_IJ (:func:`glvol.drr.reference.ncc_terms`); the
+    means move too, but Σ ω a = Σ ω b = 0 cancels that, so
+    dNCC/dω_p = a_p b_p / sqrt(S_II S_JJ) − NCC (a_p² / S_II + b_p² / S_JJ) / 2, times dD/dNCC.
+    It is 0 when (I_p, J_p) lies on the regression line of a perfect fit (NCC = 1, a_p / sqrt(S_II)
+    = b_p / sqrt(S_JJ)); the rim pixels where ω < 1 have I_p = 0.
+
+    Parameters and errors as :func:`ncc_seed` (``weight`` is :attr:`glvol.drr.DRR.weight`).
+    """
+    sign = _sign(target_kind, "ncc_weight_seed")
+    t = ncc_terms(image, target, weight)
+    a, b = t["a"], t["b"]
+    seed = np.zeros(np.shape(image))
+    seed[t["inside"]] = sign * (a * b / np.sqrt(t["s_ii"] * t["s_jj"])
+                                - 0.5 * t["ncc"] * (a * a / t["s_ii"] + b * b / t["s_jj"]))
     return seed
 
 
@@ -128,6 +153,19 @@ def _voxel_from_world(volume: AttenuationVolume, pose: Pose, x) -> np.ndarray:
     return np.linalg.inv(volume.object_from_voxel) @ pose.with_x(x).volume_from_world()
 
 
+def weight_derivative(volume: AttenuationVolume, view: CArm, pose: Pose) -> np.ndarray:
+    """dω_p/dx_k (6, rows, columns) of Ω's rim weights (:func:`glvol.drr.reference.ray_box_intervals`),
+    by central differences of MATRIX_STEP (module docstring); 0 where ω is 0 or 1 around x."""
+    out = np.empty((6,) + view.shape)
+    for k in range(6):
+        e = np.zeros(6)
+        e[k] = MATRIX_STEP
+        plus = ray_box_intervals(volume, view, pose.with_x(pose.x + e))["weight"]
+        minus = ray_box_intervals(volume, view, pose.with_x(pose.x - e))["weight"]
+        out[k] = (plus - minus) / (2.0 * MATRIX_STEP)
+    return out
+
+
 def gradient_contributions(volume: AttenuationVolume, view: CArm, target, pose: Pose, step_mm: float = None,
                            mode: str = "central", target_kind: str = "log") -> np.ndarray:
     """Float64 c_k(p) = dD/dI_p · dI_p/dx_k of one view (module docstring), before the sum over p.
@@ -154,31 +192,33 @@ def gradient_contributions(volume: AttenuationVolume, view: CArm, target, pose: 
         raise SimilarityError(f"gradient_contributions: mode must be one of {VOLUME_GRADIENTS}, got {mode!r}")
     d = min(volume.spacing) if step_mm is None else finite_float(step_mm, "step_mm", positive=True)
     image = drr(volume, view, pose, d)
-    seed = ncc_seed(image.line_integral, target, image.mask, target_kind).reshape(-1)
+    seed = ncc_seed(image.line_integral, target, image.weight, target_kind).reshape(-1)
+    rim = ncc_weight_seed(image.line_integral, target, image.weight, target_kind) * weight_derivative(volume, view, pose)
     rays = ray_box_intervals(volume, view, pose)
+    sampled = rays["volume"]  # the CT with its air border: the voxels of the rays and of μ
     origins, directions, _ = view.rays()
     origins, directions = origins.reshape(-1, 3), directions.reshape(-1, 3)
     k_first = np.ceil(rays["s_in"].reshape(-1) / d - 0.5).astype(np.int64)
     k_end = np.ceil(rays["s_out"].reshape(-1) / d - 0.5).astype(np.int64)
     counts = np.where(rays["hit"].reshape(-1), np.maximum(k_end - k_first, 0), 0)
-    m = _voxel_from_world(volume, pose, pose.x)
+    m = _voxel_from_world(sampled, pose, pose.x)
     dm = []  # ∂(voxel_from_world)/∂x_k, (4, 4) each
     for k in range(6):
         e = np.zeros(6)
         e[k] = MATRIX_STEP
-        dm.append((_voxel_from_world(volume, pose, pose.x + e) - _voxel_from_world(volume, pose, pose.x - e))
+        dm.append((_voxel_from_world(sampled, pose, pose.x + e) - _voxel_from_world(sampled, pose, pose.x - e))
                   / (2.0 * MATRIX_STEP))
-    gradient_volumes = np.gradient(volume.mu) if mode == "precomputed" else None
+    gradient_volumes = np.gradient(sampled.mu) if mode == "precomputed" else None
     out = np.zeros((6, counts.size))
     for ids, owner, k in sample_chunks(counts, k_first):  # chunks of whole rays, as reference.drr
         q_world = origins[ids][owner] + ((k + 0.5) * d)[:, None] * directions[ids][owner]  # (m, 3) mm
         p_voxel = q_world @ m[:3, :3].T + m[:3, 3]
-        g_mu = volume_gradient_at(volume.mu, p_voxel, mode, gradient_volumes)  # (m, 3)
+        g_mu = volume_gradient_at(sampled.mu, p_voxel, mode, gradient_volumes)  # (m, 3)
         weight = d * seed[ids][owner]
         for j in range(6):
             dp = q_world @ dm[j][:3, :3].T + dm[j][:3, 3]  # (m, 3) ∂p_voxel/∂x_j
             out[j, ids] = np.bincount(owner, weights=weight * np.sum(g_mu * dp, axis=1), minlength=ids.size)
-    return out.reshape((6,) + view.shape)
+    return out.reshape((6,) + view.shape) + rim
 
 
 def gradient(volume: AttenuationVolume, views, targets, pose: Pose, step_mm: float = None, mode: str = "trilinear",

@@ -36,7 +36,7 @@ from ..gl.uniforms import mat4_uniform, set_uniforms
 from .attenuation import AttenuationVolume
 from .carm import CArm
 from .pose import Pose
-from .reference import DEFAULT_GRADIENT_STEPS, TARGET_KINDS, views_and_targets
+from .reference import DEFAULT_GRADIENT_STEPS, OMEGA_RIM_VOXELS, TARGET_KINDS, views_and_targets
 from ._checks import finite_float, vector
 
 __all__ = ["DrrRenderer", "GpuDRR", "GradientContributions", "Similarity", "similarity", "GRADIENT_MODES", "GPU_FLAT_RELATIVE_TOLERANCE"]
@@ -48,6 +48,9 @@ GRADIENT_MODES = ("central", "precomputed", "trilinear", "numeric")
 GPU_FLAT_RELATIVE_TOLERANCE = 1e-6
 #: Pixels each invocation of the NCC reduction covers at least (grid-stride loop; bounds the partial rows).
 NCC_PIXELS_PER_INVOCATION = 4
+#: Floats per 256 bytes, the largest storage-buffer offset alignment GL allows (GL 4.3, table 23.64): the
+#: ω-seed half of the seed buffer starts at a multiple of it so the adjoint can bind it on its own.
+SEED_ALIGNMENT_FLOATS = 64
 
 DRR_KERNEL = "drr/drr.comp"
 
@@ -59,16 +62,19 @@ class GpuDRR:
     Attributes
     ----------
     line_integral : (rows, columns) float64
-        I(u, v) = d Σ μ (Eq. 5.3); 0 outside Ω.
+        I(u, v) = d Σ μ (Eq. 5.3) of the volume with its air border; 0 where the ray misses that box.
     mask : (rows, columns) bool
-        Ω: the pixel's ray meets the volume box.
+        Ω: the pixel's ray reaches into the volume's box (ω > 0).
     step_mm : float
         d.
+    weight : (rows, columns) float64
+        Ω's weight ω in NCC, as :attr:`glvol.drr.DRR.weight` (0 outside Ω).
     """
 
     line_integral: np.ndarray
     mask: np.ndarray
     step_mm: float
+    weight: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -103,7 +109,7 @@ class GradientContributions:
     Attributes
     ----------
     per_pixel : (6, rows, columns) float64
-        dD/dI_p · dI_p/dx_k for k = t_x, t_y, t_z (1/mm), φ, θ, ψ (1/rad); 0 outside Ω.
+        dD/dI_p · dI_p/dx_k + dD/dω_p · dω_p/dx_k for k = t_x, t_y, t_z (1/mm), φ, θ, ψ (1/rad); 0 outside Ω.
     gradient : (6,) float64
         dD/dx, the sum of ``per_pixel`` over the pixels (float64 sum of the float32 rows).
     mask : (rows, columns) bool
@@ -114,6 +120,8 @@ class GradientContributions:
         NCC (Eq. 5.4).
     method : str
         The adjoint's volume gradient.
+    weight : (rows, columns) float64
+        Ω's weights ω (:attr:`GpuDRR.weight`); the rim, 0 < ω < 1, is where dD/dω · dω/dx adds to ``per_pixel``.
     """
 
     per_pixel: np.ndarray
@@ -122,6 +130,7 @@ class GradientContributions:
     value: float
     ncc: float
     method: str
+    weight: np.ndarray
 
 
 def _mat3_uniform(m) -> tuple:
@@ -178,10 +187,12 @@ class DrrRenderer:
             raise DeviceLimitError(f"DrrRenderer: volume shape {volume.shape} exceeds GL_MAX_3D_TEXTURE_SIZE = "
                                    f"{limit}; downsample it (AttenuationVolume.downsampled)")
         glctx.make_current()
-        self._texels = np.ascontiguousarray(volume.mu.transpose(2, 1, 0), dtype=np.float32)  # (nz, ny, nx)
+        sampled = volume.with_air_border()  # what every DRR samples (docs/drr.md, "Volumes that end in tissue")
+        self._texels = np.ascontiguousarray(sampled.mu.transpose(2, 1, 0), dtype=np.float32)  # (nz, ny, nx)
         self.mu_texture = self._texture3d(self._texels, 1)
         self.gradient_texture = None  # RGBA32F, made on first use of "precomputed"
-        self._voxel_from_volume = np.linalg.inv(volume.object_from_voxel)
+        self._voxel_from_volume = np.linalg.inv(sampled.object_from_voxel)
+        self._omega_box = volume.box_in_air_border()  # Ω: the rays that reach into the CT's own box
         self._buffers = {}
         self._pixels = 0
         self._partials = None
@@ -216,14 +227,21 @@ class DrrRenderer:
         return self._programs[entry]
 
     def _ensure_buffers(self, pixels: int):
-        """Per-pixel buffers (image, mask, seed) for ``pixels``, grown to the largest view seen."""
+        """Per-pixel buffers (image, mask, seed) for ``pixels``, grown to the largest view seen; the seed
+        buffer holds dE/dI then, from :meth:`_weight_seed_offset`, dE/dω (glsl/drr/ncc_seed.comp)."""
         if pixels <= self._pixels:
             return
         for buf in self._buffers.values():
             buf.release()
         ctx = self.glctx.ctx
-        self._buffers = {name: ctx.buffer(reserve=4 * pixels) for name in ("image", "mask", "seed")}
+        self._buffers = {name: ctx.buffer(reserve=4 * pixels) for name in ("image", "mask")}
+        self._buffers["seed"] = ctx.buffer(reserve=4 * (self._weight_seed_offset(pixels) + pixels))
         self._pixels = pixels
+
+    @staticmethod
+    def _weight_seed_offset(pixels: int) -> int:
+        """Index of dE/dω_0 in the seed buffer: after dE/dI, rounded up to the binding alignment."""
+        return _ceil_div(pixels, SEED_ALIGNMENT_FLOATS) * SEED_ALIGNMENT_FLOATS
 
     def release(self) -> None:
         """Free the GPU textures and buffers."""
@@ -250,7 +268,9 @@ class DrrRenderer:
             "centre_world": tuple(float(v) for v in pose.centre_world),
             "voxelFromVolume0": mat4_uniform(voxel_from_volume0),
             "voxelFromWorld": mat4_uniform(voxel_from_world),
-            "step_mm": float(step),
+            "step_mm": float(step), "omega_rim": OMEGA_RIM_VOXELS,
+            "omega_box_lo": tuple(float(v) for v in self._omega_box[0]),
+            "omega_box_hi": tuple(float(v) for v in self._omega_box[1]),
             "t_x": float(x[0]), "t_y": float(x[1]), "t_z": float(x[2]),
             "phi": float(x[3]), "theta": float(x[4]), "psi": float(x[5]),
             "mu": layout.UNITS["UNIT_DRR_MU"],
@@ -296,7 +316,8 @@ class DrrRenderer:
         self.glctx.make_current()
         step = self._step(step_mm)
         self._forward(carm, pose, step)
-        return GpuDRR(self._read("image", carm), self._read("mask", carm) > 0.5, float(step))
+        weight = self._read("mask", carm)
+        return GpuDRR(self._read("image", carm), weight > 0.0, float(step), weight)
 
     # ---- NCC on the GPU ----------------------------------------------------------------------
 
@@ -326,8 +347,8 @@ class DrrRenderer:
     def _ncc(self, target_buffer, pixels: int, view: int) -> dict:
         """NCC of the image in the buffers against a target (Eq. 5.4), two GPU reduction passes."""
         raw = self._ncc_sums(target_buffer, pixels, 0.0, 0.0)
-        n = raw[0]
-        if n < 0.5:
+        n = raw[0]  # Σ ω over Ω
+        if n <= 0.0:
             raise SimilarityError(f"NCC of view {view}: the mask Ω is empty (the volume projects outside the "
                                   "detector?)")
         mean_i, mean_j = raw[1] / n, raw[2] / n
@@ -349,12 +370,14 @@ class DrrRenderer:
                 "mean_i": mi + s_i / n, "mean_j": mj + s_j / n}
 
     def _seed(self, target_buffer, pixels: int, stats: dict, sign: float):
-        """Write dD/dI_p (closed form of Eq. 5.4's derivative) into the seed buffer."""
+        """Write dD/dI_p and dD/dω_p (closed forms of the weighted Eq. 5.4's derivatives) into the seed buffer."""
         program = self._program("drr/ncc_seed.comp")
         coef_j = sign / np.sqrt(stats["s_ii"] * stats["s_jj"])
         coef_i = -sign * stats["r"] / stats["s_ii"]
+        coef_jj = -sign * stats["r"] / stats["s_jj"]
         set_uniforms(program, {"pixel_count": pixels, "mean_i": stats["mean_i"], "mean_j": stats["mean_j"],
-                               "coef_i": float(coef_i), "coef_j": float(coef_j)})
+                               "coef_i": float(coef_i), "coef_j": float(coef_j), "coef_jj": float(coef_jj),
+                               "weight_seed_offset": self._weight_seed_offset(pixels)})
         self._bind_ncc(target_buffer)
         self._buffers["seed"].bind_to_storage_buffer(layout.BINDINGS["BINDING_DRR_SEED"])
         program.run(_ceil_div(pixels, layout.WORK_GROUPS["NCC_GROUP_SIZE"]))
@@ -394,8 +417,10 @@ class DrrRenderer:
         for name, sampler in adj.gradient_samplers.items():
             self._gradient().use(location=layout.UNITS["UNIT_DRR_GRADIENT"])
             set_uniforms(program, {sampler: layout.UNITS["UNIT_DRR_GRADIENT"]})
-        self._buffers["seed"].bind_to_storage_buffer(adj.seed_bindings["drr"])
-        self._buffers["mask"].bind_to_storage_buffer(adj.seed_bindings["omega"])  # Ω is constant: not read
+        pixels = carm.width * carm.height  # the seed buffer's two halves (_seed): dE/dI, then dE/dω
+        self._buffers["seed"].bind_to_storage_buffer(adj.seed_bindings["drr"], offset=0, size=4 * pixels)
+        self._buffers["seed"].bind_to_storage_buffer(adj.seed_bindings["omega"],
+                                                     offset=4 * self._weight_seed_offset(pixels), size=4 * pixels)
         self._partials.bind_to_storage_buffer(adj.partials_binding)
         program.run(*groups)
         ctx.memory_barrier()
@@ -411,8 +436,9 @@ class DrrRenderer:
         """Per-pixel contributions to dD/dx of one view, before the reduction (thesis 5.4, Fig. 5.2).
 
         The generated adjoint of drr.comp with ``ADOptions(partials="invocation")``: pixel p's
-        row is dD/dI_p · dI_p/dx_k (the NCC seed times the derivative of the ray sum), which the
-        reduction of :meth:`similarity` adds over Ω into dD/dx_k.
+        row is dD/dI_p · dI_p/dx_k (the NCC seed times the derivative of the ray sum) plus, on Ω's
+        rim, dD/dω_p · dω_p/dx_k (its weight's), which the reduction of :meth:`similarity` adds over
+        Ω into dD/dx_k.
 
         Parameters
         ----------
@@ -452,11 +478,12 @@ class DrrRenderer:
             sign = 1.0 if kinds[0] == "raw" else -1.0
             self._seed(buffers[0], pixels, stats, sign)
             per_pixel = self._adjoint(view, uniforms, gradient, per_pixel=True)
-            mask = self._read("mask", view) > 0.5
+            weight = self._read("mask", view)
         finally:
             buffers[0].release()
         value = stats["ncc"] + 1.0 if kinds[0] == "raw" else 1.0 - stats["ncc"]
-        return GradientContributions(per_pixel, per_pixel.sum(axis=(1, 2)), mask, value, stats["ncc"], gradient)
+        return GradientContributions(per_pixel, per_pixel.sum(axis=(1, 2)), weight > 0.0, value, stats["ncc"], gradient,
+                                     weight)
 
     # ---- E(x) and its gradient ---------------------------------------------------------------
 

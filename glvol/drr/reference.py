@@ -20,7 +20,16 @@ Alg. 3's discretization exactly:
    mm⁻¹, d in mm). Alg. 3 leaves out the factor d, a constant that NCC ignores;
    keeping it makes I an approximation of ∫ μ dr that converges as d → 0.
 
-Ω (thesis Alg. 3, Eq. 5.4) is the set of pixels whose ray meets the volume box.
+The volume sampled is :meth:`AttenuationVolume.with_air_border` (two layers of μ = 0 on
+every face where the CT has none; "the volume box" in 2. is its box), so that a sample
+entering or leaving [s_in, s_out) adds 0 and I is continuous in the pose x.
+
+Ω (thesis Alg. 3, Eq. 5.4) is the set of pixels whose ray meets the CT's own box (without
+the border). Each pixel has a weight ω_p = smoothstep(0, :data:`OMEGA_RIM_VOXELS`, depth_p),
+depth_p the distance (voxels) from the middle of the ray's chord through that box to its
+nearest face (< 0 for rays that miss it), and NCC is weighted by it: ω = 1 but on a rim
+where the ray only grazes the box, so that a pixel enters or leaves Ω with weight 0 and E
+has no jump there either (docs/drr.md).
 
 Similarity (thesis 5.3): NCC over Ω (Eq. 5.4) and the distance D of Eq. 5.1,
 which is 0 at the optimum:
@@ -46,9 +55,9 @@ from .pose import Pose
 from ._checks import finite_float, vector
 
 __all__ = [
-    "DRR", "drr", "ray_box_intervals", "trilinear", "simulate_xray", "log_convert", "ncc", "distance",
+    "DRR", "drr", "ray_box_intervals", "trilinear", "simulate_xray", "log_convert", "ncc", "ncc_terms", "distance",
     "TARGET_KINDS", "cost", "numeric_gradient", "cost_gradient", "DEFAULT_GRADIENT_STEPS",
-    "FLAT_RELATIVE_TOLERANCE", "MAX_SAMPLES_PER_CHUNK",
+    "FLAT_RELATIVE_TOLERANCE", "MAX_SAMPLES_PER_CHUNK", "OMEGA_RIM_VOXELS",
 ]
 
 #: Target image kinds of :func:`distance`: "raw" intensities (D = NCC + 1) or "log"-converted (D = 1 − NCC).
@@ -57,6 +66,11 @@ TARGET_KINDS = ("raw", "log")
 FLAT_RELATIVE_TOLERANCE = 1e-12
 #: Samples evaluated at once by :func:`drr` (bounds memory: about 200 bytes per sample).
 MAX_SAMPLES_PER_CHUNK = 1 << 21
+#: Width of Ω's rim, in voxels of depth: ω_p = smoothstep(0, this, depth), depth the distance from the middle of
+#: the ray's chord through the CT's box to its nearest face. The depth of a point moves no faster than the point,
+#: and the deepest point of a chord is at most twice as deep as its middle (the distance to the faces is concave
+#: along the chord), so ω ramps over at least this many voxels of motion whatever the ray's angle to the face.
+OMEGA_RIM_VOXELS = 0.75
 #: Default central-difference steps of :func:`cost_gradient`: 0.1 mm for t, 1e-3 rad (0.057°) for the angles.
 DEFAULT_GRADIENT_STEPS = (0.1, 0.1, 0.1, 1e-3, 1e-3, 1e-3)
 
@@ -68,19 +82,23 @@ class DRR:
     Attributes
     ----------
     line_integral : (rows, columns) float64
-        I(u, v) = d Σ μ (Eq. 5.3), dimensionless; 0 outside Ω.
+        I(u, v) = d Σ μ (Eq. 5.3), dimensionless; 0 for rays that miss the sampled box (the CT's
+        box and its air border; rays through the border alone hold its ramp's half voxel).
     mask : (rows, columns) bool
-        Ω: the pixel's ray meets the volume box.
+        Ω: the pixel's ray reaches into the volume's box (ω > 0).
     samples : (rows, columns) int64
         |Ω_(u,v)|, the number of samples on each ray.
     step_mm : float
         d.
+    weight : (rows, columns) float64
+        ω_p in [0, 1], Ω's weight in NCC (module docstring); 0 outside Ω.
     """
 
     line_integral: np.ndarray
     mask: np.ndarray
     samples: np.ndarray
     step_mm: float
+    weight: np.ndarray
 
 
 def trilinear(mu: np.ndarray, p_voxel: np.ndarray) -> np.ndarray:
@@ -163,32 +181,9 @@ def sample_chunks(counts: np.ndarray, k_first: np.ndarray):
         start = stop
 
 
-def ray_box_intervals(volume: AttenuationVolume, carm: CArm, pose: Pose) -> dict:
-    """Per-pixel rays in voxel coordinates and their interval [s_in, s_out) inside the volume box.
-
-    Parameters
-    ----------
-    volume : AttenuationVolume
-    carm : CArm
-    pose : Pose
-
-    Returns
-    -------
-    dict
-        ``origin_voxel`` (rows, columns, 3) and ``direction_voxel`` (rows, columns, 3):
-        ``p_voxel(s) = origin_voxel + s * direction_voxel`` with s in mm along the
-        world ray; ``s_in``, ``s_out`` (rows, columns) mm, clipped to [0, length];
-        ``length`` (rows, columns) mm, source to detector pixel; ``hit`` (rows,
-        columns) bool, Ω.
-    """
-    _check_inputs(volume, carm, pose)
-    origins, directions, lengths = carm.rays()  # world: (H, W, 3), (H, W, 3), (H, W)
-    voxel_from_world = np.linalg.inv(volume.object_from_voxel) @ pose.volume_from_world()
-    a, b = voxel_from_world[:3, :3], voxel_from_world[:3, 3]
-    o = origins @ a.T + b  # (H, W, 3) voxel coordinates of the source
-    w = directions @ a.T  # (H, W, 3) voxels per mm along the ray
-    lo = -0.5
-    hi = np.asarray(volume.shape, dtype=np.float64) - 0.5
+def _box_clip(o, w, lo, hi, lengths):
+    """[s_in, s_out] (mm) of the rays o + s w (voxels) in the box [lo, hi] and [0, length]; a ray parallel
+    to a slab (w = 0 exactly) is inside it for all s or for none."""
     with np.errstate(divide="ignore", invalid="ignore"):
         t1 = (lo - o) / w
         t2 = (hi - o) / w
@@ -196,11 +191,50 @@ def ray_box_intervals(volume: AttenuationVolume, carm: CArm, pose: Pose) -> dict
     inside_slab = (o >= lo) & (o <= hi)
     near = np.where(parallel, np.where(inside_slab, -np.inf, np.inf), np.minimum(t1, t2))
     far = np.where(parallel, np.where(inside_slab, np.inf, -np.inf), np.maximum(t1, t2))
-    s_in = np.maximum(near.max(axis=-1), 0.0)
-    s_out = np.minimum(far.min(axis=-1), lengths)
+    return np.maximum(near.max(axis=-1), 0.0), np.minimum(far.min(axis=-1), lengths)
+
+
+def ray_box_intervals(volume: AttenuationVolume, carm: CArm, pose: Pose) -> dict:
+    """Per-pixel rays in voxel coordinates, their interval [s_in, s_out) inside the sampled box, and Ω's weights.
+
+    Parameters
+    ----------
+    volume : AttenuationVolume
+        The CT; the rays are in the voxels of its :meth:`~AttenuationVolume.with_air_border`.
+    carm : CArm
+    pose : Pose
+
+    Returns
+    -------
+    dict
+        ``volume``: the sampled volume (``volume.with_air_border()``); ``origin_voxel``
+        (rows, columns, 3) and ``direction_voxel`` (rows, columns, 3): ``p_voxel(s) =
+        origin_voxel + s * direction_voxel`` with s in mm along the world ray, in its
+        voxels; ``s_in``, ``s_out`` (rows, columns) mm, its box clipped to [0, length];
+        ``length`` (rows, columns) mm, source to detector pixel; ``hit`` (rows, columns)
+        bool, the ray meets the sampled box (it has samples); ``weight`` (rows, columns)
+        float, ω_p (module docstring), > 0 exactly on Ω.
+    """
+    _check_inputs(volume, carm, pose)
+    sampled = volume.with_air_border()
+    origins, directions, lengths = carm.rays()  # world: (H, W, 3), (H, W, 3), (H, W)
+    voxel_from_world = np.linalg.inv(sampled.object_from_voxel) @ pose.volume_from_world()
+    a, b = voxel_from_world[:3, :3], voxel_from_world[:3, 3]
+    o = origins @ a.T + b  # (H, W, 3) voxel coordinates of the source
+    w = directions @ a.T  # (H, W, 3) voxels per mm along the ray
+    s_in, s_out = _box_clip(o, w, -0.5, np.asarray(sampled.shape, dtype=np.float64) - 0.5, lengths)
     hit = s_out > s_in
-    return {"origin_voxel": o, "direction_voxel": w, "s_in": np.where(hit, s_in, 0.0),
-            "s_out": np.where(hit, s_out, 0.0), "length": lengths, "hit": hit}
+    # Ω's weight: depth of the middle of the chord through the CT's own box below its nearest face
+    lo, hi = volume.box_in_air_border()
+    c_in, c_out = _box_clip(o, w, lo, hi, lengths)
+    meets = c_out > c_in
+    with np.errstate(invalid="ignore"):  # rays parallel to a slab outside it: ±inf interval, not in Ω
+        middle = o + (0.5 * (c_in + c_out))[..., None] * w  # (H, W, 3) voxels
+        depth = np.minimum(middle - lo, hi - middle).min(axis=-1)
+    rim = np.where(meets, np.clip(depth / OMEGA_RIM_VOXELS, 0.0, 1.0), 0.0)
+    weight = rim * rim * (3.0 - 2.0 * rim)  # smoothstep: dω/dx is continuous where the rim starts and ends
+    return {"volume": sampled, "origin_voxel": o, "direction_voxel": w, "s_in": np.where(hit, s_in, 0.0),
+            "s_out": np.where(hit, s_out, 0.0), "length": lengths, "hit": hit, "weight": weight}
 
 
 def drr(volume: AttenuationVolume, carm: CArm, pose: Pose, step_mm: float = None) -> DRR:
@@ -225,6 +259,7 @@ def drr(volume: AttenuationVolume, carm: CArm, pose: Pose, step_mm: float = None
     _check_inputs(volume, carm, pose)
     d = min(volume.spacing) if step_mm is None else finite_float(step_mm, "DRR step_mm", positive=True)
     rays = ray_box_intervals(volume, carm, pose)
+    mu = rays["volume"].mu  # with the air border
     shape = carm.shape
     o = rays["origin_voxel"].reshape(-1, 3)
     w = rays["direction_voxel"].reshape(-1, 3)
@@ -236,9 +271,9 @@ def drr(volume: AttenuationVolume, carm: CArm, pose: Pose, step_mm: float = None
     for ids, owner, k in sample_chunks(counts, k_first):
         s = (k + 0.5) * d  # (m,) mm from the source
         p_voxel = o[ids][owner] + s[:, None] * w[ids][owner]
-        total[ids] = np.bincount(owner, weights=trilinear(volume.mu, p_voxel), minlength=ids.size)
-    return DRR(line_integral=(total * d).reshape(shape), mask=rays["hit"], samples=counts.reshape(shape),
-               step_mm=float(d))
+        total[ids] = np.bincount(owner, weights=trilinear(mu, p_voxel), minlength=ids.size)
+    return DRR(line_integral=(total * d).reshape(shape), mask=rays["weight"] > 0.0, samples=counts.reshape(shape),
+               step_mm=float(d), weight=rays["weight"])
 
 
 # ---- X-ray simulation (Eq. 5.2) ----------------------------------------------------------
@@ -315,31 +350,77 @@ def simulate_xray(line_integral, i0: float = 1.0e4, spectrum: Spectrum = None, l
 
 
 def _over_mask(image, mask, what):
+    """(values, weights) of ``image`` over Ω: all pixels (``mask`` None), a bool Ω, or Ω's weights ω in [0, 1]
+    (Ω = ω > 0)."""
     a = np.asarray(image, dtype=np.float64)
     if mask is None:
-        values = a.reshape(-1)
+        m = np.ones(a.shape, dtype=np.float64)
     else:
         m = np.asarray(mask)
-        if m.shape != a.shape or m.dtype != np.bool_:
-            raise SimilarityError(f"{what}: mask must be a bool array of the image shape {a.shape}, "
-                                  f"got {m.dtype} {m.shape}")
-        values = a[m]
+        if m.shape != a.shape or not (m.dtype == np.bool_ or np.issubdtype(m.dtype, np.floating)):
+            raise SimilarityError(f"{what}: mask must be a bool array (Ω) or float weights in [0, 1] of the image "
+                                  f"shape {a.shape}, got {m.dtype} {m.shape}")
+        m = m.astype(np.float64)
+        if not np.all((m >= 0.0) & (m <= 1.0)):
+            raise SimilarityError(f"{what}: mask weights must lie in [0, 1], got [{np.nanmin(m)!r}, {np.nanmax(m)!r}]")
+    inside = m > 0.0
+    values = a[inside]
     if values.size == 0:
         raise SimilarityError(f"{what}: the mask Ω is empty (the volume projects outside the detector?)")
     if not np.all(np.isfinite(values)):
         raise SimilarityError(f"{what}: {int(np.count_nonzero(~np.isfinite(values)))} NaN/Inf values over Ω")
-    return values
+    return values, m[inside]
+
+
+def ncc_terms(image_i, image_j, mask=None) -> dict:
+    """The weighted sums of Eq. 5.4 over Ω, checked (the parts of :func:`ncc` and of its derivatives).
+
+    With ω_p the weight of pixel p (1 on a bool Ω), means Ī = Σ ω I / Σ ω, J̄ likewise,
+    a = I − Ī, b = J − J̄: ``S_II = Σ ω a²``, ``S_JJ = Σ ω b²``, ``S_IJ = Σ ω a b`` and
+    ``ncc = S_IJ / sqrt(S_II S_JJ)`` (not clipped).
+
+    Returns
+    -------
+    dict
+        ``inside`` (rows, columns) bool (Ω), ``weight``, ``a``, ``b`` ((n,) over Ω, row-major),
+        ``s_ii``, ``s_jj``, ``s_ij``, ``ncc``.
+
+    Raises
+    ------
+    glvol.errors.SimilarityError
+        As :func:`ncc`.
+    """
+    a = np.asarray(image_i)
+    b = np.asarray(image_j)
+    if a.shape != b.shape:
+        raise SimilarityError(f"NCC: image shapes differ: {a.shape} vs {b.shape}")
+    x, w = _over_mask(a, mask, "NCC image I")
+    y, _ = _over_mask(b, mask, "NCC image J")
+    n = float(w.sum())
+    dx = x - np.dot(w, x) / n
+    dy = y - np.dot(w, y) / n
+    s_ii, s_jj = float(np.dot(w, dx * dx)), float(np.dot(w, dy * dy))
+    for name, s_vv, v in (("I", s_ii, x), ("J", s_jj, y)):
+        scale = float(np.max(np.abs(v)))
+        if np.sqrt(s_vv) <= FLAT_RELATIVE_TOLERANCE * scale * np.sqrt(n) or scale == 0.0:
+            raise SimilarityError(f"NCC: image {name} is flat over Ω ({v.size} pixels, all ≈ {v.mean():.6g}); "
+                                  "NCC is undefined - check the pose, the window or the mask")
+    s_ij = float(np.dot(w, dx * dy))
+    inside = np.ones(a.shape, bool) if mask is None else np.asarray(mask) > 0
+    return {"inside": inside, "weight": w, "a": dx, "b": dy, "s_ii": s_ii, "s_jj": s_jj, "s_ij": s_ij,
+            "ncc": s_ij / np.sqrt(s_ii * s_jj)}
 
 
 def ncc(image_i, image_j, mask=None) -> float:
-    """Normalized cross correlation over Ω (thesis 5.3, Eq. 5.4).
+    """Normalized cross correlation over Ω (thesis 5.3, Eq. 5.4), weighted by Ω's ω when given.
 
     Parameters
     ----------
     image_i, image_j : (rows, columns) float
         The DRR I and the X-ray image J.
-    mask : (rows, columns) bool, optional
-        Ω; default all pixels.
+    mask : (rows, columns) bool or float in [0, 1], optional
+        Ω, or Ω's weights ω (:attr:`DRR.weight`; Ω = ω > 0, each pixel counted ω times,
+        see :func:`ncc_terms`); default all pixels.
 
     Returns
     -------
@@ -349,25 +430,10 @@ def ncc(image_i, image_j, mask=None) -> float:
     Raises
     ------
     glvol.errors.SimilarityError
-        Shapes differ, Ω is empty, values are not finite, or an image is flat
-        over Ω (NCC is 0/0 there; the message says which image).
+        Shapes differ, Ω is empty, values are not finite, weights outside [0, 1], or an
+        image is flat over Ω (NCC is 0/0 there; the message says which image).
     """
-    a = np.asarray(image_i)
-    b = np.asarray(image_j)
-    if a.shape != b.shape:
-        raise SimilarityError(f"NCC: image shapes differ: {a.shape} vs {b.shape}")
-    x = _over_mask(a, mask, "NCC image I")
-    y = _over_mask(b, mask, "NCC image J")
-    dx = x - x.mean()
-    dy = y - y.mean()
-    nx = float(np.sqrt(np.dot(dx, dx)))
-    ny = float(np.sqrt(np.dot(dy, dy)))
-    for name, norm, v in (("I", nx, x), ("J", ny, y)):
-        scale = float(np.max(np.abs(v)))
-        if norm <= FLAT_RELATIVE_TOLERANCE * scale * np.sqrt(v.size) or scale == 0.0:
-            raise SimilarityError(f"NCC: image {name} is flat over Ω ({v.size} pixels, all ≈ {v.mean():.6g}); "
-                                  "NCC is undefined - check the pose, the window or the mask")
-    return float(np.clip(np.dot(dx, dy) / (nx * ny), -1.0, 1.0))
+    return float(np.clip(ncc_terms(image_i, image_j, mask)["ncc"], -1.0, 1.0))
 
 
 def distance(drr_image, target, mask=None, target_kind: str = "log") -> float:
@@ -379,8 +445,8 @@ def distance(drr_image, target, mask=None, target_kind: str = "log") -> float:
         The DRR I (line integrals).
     target : (rows, columns) float
         The X-ray image J.
-    mask : (rows, columns) bool, optional
-        Ω.
+    mask : (rows, columns) bool or float in [0, 1], optional
+        Ω or its weights (:func:`ncc`).
     target_kind : {"log", "raw"}
         ``"raw"``: J is an intensity (Eq. 5.2), anti-correlated with I, D = NCC + 1
         (thesis 5.3). ``"log"``: J is log-converted (≈ line integral), D = 1 − NCC.
@@ -393,7 +459,7 @@ def distance(drr_image, target, mask=None, target_kind: str = "log") -> float:
 
 def cost(x, volume: AttenuationVolume, views, targets, pose: Pose, step_mm: float = None,
          target_kind: str = "log") -> float:
-    """E(x) = Σ_i D(I_i(x), J_i) over the views (thesis 5.1, Eq. 5.1), each NCC over its DRR's Ω.
+    """E(x) = Σ_i D(I_i(x), J_i) over the views (thesis 5.1, Eq. 5.1), each NCC over its DRR's Ω, weighted by ω.
 
     Parameters
     ----------
@@ -418,7 +484,7 @@ def cost(x, volume: AttenuationVolume, views, targets, pose: Pose, step_mm: floa
         if np.shape(target) != view.shape:
             raise SceneError(f"cost: target {i} has shape {np.shape(target)}, its view is {view.shape}")
         image = drr(volume, view, p, step_mm)
-        total += distance(image.line_integral, target, image.mask, kind)
+        total += distance(image.line_integral, target, image.weight, kind)
     return total
 
 
