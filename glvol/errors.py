@@ -29,7 +29,11 @@ class FragmentOverflowError(GlvolError, RuntimeError):
 
 
 class DeviceLimitError(GlvolError, RuntimeError):
-    """The scene does not fit the device (texture size, SSBO size) under exact rendering."""
+    """The scene does not fit the device (texture size, SSBO size, memory) under exact rendering."""
+
+
+class TruncatedImageError(GlvolError, RuntimeError):
+    """A frame dropped fragments (beyond K, behind the layer cap) and ``RenderOptions.truncation`` is "error"."""
 
 
 class SimilarityError(GlvolError, ValueError):
@@ -42,3 +46,12 @@ class ADError(GlvolError, ValueError):
     def __init__(self, message: str, line: int | None = None):
         super().__init__(message)
         self.line = line
+
+
+class GlvolWarning(UserWarning):
+    """Base class of every warning glvol issues: a result that is usable but not exact."""
+
+
+class TruncatedImageWarning(GlvolWarning):
+    """A frame dropped fragments (beyond K, behind the layer cap): ``RenderResult.truncated_pixels`` pixels
+    miss part of their ray. ``RenderOptions.truncation = "error"`` raises :class:`TruncatedImageError` instead."""

@@ -59,3 +59,25 @@ def shaded_scene() -> Scene:
 
 def material_box_scene(sigma=0.05, lo=(0, 0, 0), hi=(20, 20, 20), surface=None) -> Scene:
     return Scene([Leaf(material=Material((1.0, 0.5, 0.25), sigma, surface), boundary=Mesh.box(lo, hi), name="box")])
+
+
+def box_copies(count, extinction=0.0, name="A") -> list:
+    """``count`` leaves on one 10 mm box mesh, each with a 0.5 surface: coincident faces."""
+    box = Mesh.box((0, 0, 0), (10, 10, 10))
+    return [Leaf(material=Material((1, 0.5, 0), extinction, Surface((1, 1, 1), 0.5)), boundary=box, name=f"{name}{i}")
+            for i in range(count)]
+
+
+def staggered_faces_scene():
+    """(scene, camera): front faces 0, 1e-4 and 2e-4 mm behind each other at t = 50 mm, where the
+    group tolerance is 1.5e-4 mm. Grouped from each group's first fragment (docs/rendering-model.md)
+    the first two are one group and the third a second, so A - B is entered, then left: A's
+    surface and B's cut surface, alpha 1 - 0.5 * 0.5. Chained from fragment to fragment all three
+    would be one group and draw nothing."""
+    a = Leaf(material=Material((1, 0.5, 0), 0.0, Surface((1, 1, 1), 0.5)), boundary=Mesh.box((-5, -5, -10), (5, 5, 0)), name="A")
+    link = Leaf(material=Material(), boundary=Mesh.box((-5, -5, -10), (5, 5, -1e-4)), name="link")  # a pure region
+    b = Leaf(material=Material((0.2, 0.6, 1), 0.0, Surface((0.2, 0.6, 1), 0.5)), boundary=Mesh.box((-6, -6, -20), (6, 6, -2e-4)),
+             name="B")
+    camera = Camera(eye=(0, 0, 50), target=(0, 0, 0), up=(0, 1, 0), projection="orthographic", ortho_height=8.0,
+                    width=8, height=8)
+    return Scene([Difference(a, b), link], lights=[]), camera

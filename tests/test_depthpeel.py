@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import glvol
+from glvol.errors import TruncatedImageError, TruncatedImageWarning
 from glvol.imageio import read_exr
 from glvol.gl.shader import GLSL_ROOT, assemble
 from glvol.render.depthpeel import DepthPeelingRenderer, peel_ray_bytes
@@ -20,8 +21,8 @@ from glvol.scene import (Camera, Difference, Intersection, Leaf, Light, Material
                          TransferFunction, Union, transform)
 
 from imagecompare import Tolerance, compare
-from scenes import (blob_volume, cool_tf, look_at, material_box_scene, multi_volume_csg_scene, ramp_volume,
-                    shaded_scene, warm_tf)
+from scenes import (blob_volume, box_copies, cool_tf, look_at, material_box_scene, multi_volume_csg_scene, ramp_volume,
+                    shaded_scene, staggered_faces_scene, warm_tf)
 
 PEEL_TOLERANCE = Tolerance(max_abs=1e-4, rms=1e-5, bad_fraction=0.0, bad_threshold=0.02)
 
@@ -163,13 +164,39 @@ def test_a_union_a_equals_a(glctx):
     assert dp.image[..., 3].max() > 0.5
 
 
-def test_more_coincident_faces_than_a_group_holds_are_flagged(glctx):
-    """Nine copies of one box: nine coincident fragments per face exceed MAX_GROUP = 8."""
-    box = Mesh.box((0, 0, 0), (10, 10, 10))
-    scene = Scene([Union(*[Leaf(material=Material((1, 0.5, 0), 0.01), boundary=box, name=f"A{i}") for i in range(9)])])
-    dp = DepthPeelingRenderer(scene).render(COINCIDENT_CAM)
-    assert dp.stats["group_overflow_pixels"] > 0
-    assert any("more than MAX_GROUP=8" in line for line in dp.log)
+def test_more_coincident_faces_than_a_group_record_holds_grow_it_and_repeat_the_frame(glctx):
+    """Nine copies of one box: nine coincident fragments per face outgrow the first frame's group
+    records (8); the frame is repeated with records of 16, and no group is split."""
+    # One copy with the interior, eight pure regions (contents of overlapping leaves add): A u ... u A = A.
+    single = Scene(box_copies(1, 0.01))
+    fl, dp = both(Scene([Union(*box_copies(1, 0.01), *box_copies(8))]), COINCIDENT_CAM)
+    s = dp.stats
+    assert s["group_regrows"] == 1 and s["group_capacity"] == 16 and s["largest_group"] == 9
+    assert s["group_overflow_pixels"] == 0 and any("group records grown to 16, frame repeated" in line for line in dp.log)
+    compare(dp.image, fl.image, PEEL_TOLERANCE, "depthpeel-nine-copies")
+    compare(dp.image, DepthPeelingRenderer(single).render(COINCIDENT_CAM).image, Tolerance(1e-6, 1e-7), "nine-copies-vs-one")
+
+
+def test_a_minus_eight_copies_of_a_is_empty(glctx):
+    a, *copies = box_copies(9, 0.1)
+    fl, dp = both(Scene([Difference(a, *copies)]), COINCIDENT_CAM)
+    assert np.abs(dp.image).max() == 0.0 and np.abs(fl.image).max() == 0.0
+    assert dp.stats["largest_group"] == 9
+
+
+def test_coincident_faces_group_from_the_first_fragment(glctx):
+    """Two groups in both renderers (tests/test_engine.py has the scene against the reference)."""
+    scene, cam = staggered_faces_scene()
+    _, dp = assert_same_image(scene, cam, "grouped-from-the-first-fragment")
+    np.testing.assert_allclose(dp.image[..., 3], 0.75, atol=1e-6)
+
+
+def test_eye_on_a_face_starts_behind_it(glctx):
+    scene = material_box_scene(0.05, surface=Surface((1, 1, 1), 0.5))
+    for offset in (0.0, 1e-5):
+        for target, up in (((10, 20, 10), (0, 0, 1)), ((10, -offset, 30), (0, 1, 0))):
+            cam = Camera(eye=(10, -offset, 10), target=target, up=up, fov_y=50, width=16, height=16)
+            assert_same_image(scene, cam, f"eye-on-face-{offset:g}")
 
 
 # --- layer cap, early termination, empty views ------------------------------------------------
@@ -189,14 +216,18 @@ def test_depth_within_the_cap_matches_and_counts_layers(glctx):
     assert dp.stats["layers"] == 40 and dp.stats["peel_passes"] == 40
 
 
-def test_depth_beyond_the_layer_cap_is_flagged(glctx):
-    """40 layers against a cap of 16: flagged in stats and log (not raised); the image is the
-    front part of the ray, off by at most the transmittance left behind layer 16."""
+def test_depth_beyond_the_layer_cap_warns_and_counts_the_pixels(glctx):
+    """40 layers against a cap of 16: a TruncatedImageWarning and the count of capped pixels (or,
+    with truncation="error", a TruncatedImageError); the image is the front part of the ray, off
+    by at most the transmittance left behind layer 16."""
     fl, _ = both(slabs_scene(20), SLAB_CAM, early_termination=1.0)
-    capped = DepthPeelingRenderer(slabs_scene(20), glvol.RenderOptions(early_termination=1.0, max_layers=16)).render(SLAB_CAM)
+    with pytest.warns(TruncatedImageWarning, match=r"layer cap reached: \d+ of 576 pixels .*max_layers"):
+        capped = DepthPeelingRenderer(slabs_scene(20), glvol.RenderOptions(early_termination=1.0, max_layers=16)).render(SLAB_CAM)
     s = capped.stats
     assert s["layer_cap_reached"] and s["capped_pixels"] > 0 and s["peel_passes"] == 16 and s["layers"] == 16
-    assert any("layer cap reached" in line and "max_layers" in line for line in capped.log)
+    assert capped.truncated_pixels == s["capped_pixels"] and "max_layers" in capped.truncation and capped.log == []
+    with pytest.raises(TruncatedImageError, match=r"layer cap reached.*truncation='error'"):
+        DepthPeelingRenderer(slabs_scene(20), glvol.RenderOptions(max_layers=16, truncation="error")).render(SLAB_CAM)
     err = np.abs(capped.image - fl.image).max(axis=-1)
     bound = 1.0 - capped.image[..., 3]
     assert err.max() > 0.01 and np.all(err <= bound + 1e-4), (err.max(), bound.min())
@@ -241,7 +272,7 @@ def test_peel_state_header_has_a_guard_and_compiles_on_its_own(glctx, tmp_path):
     root.mkdir()
     (root / "entry.comp").write_text('#version 430\nlayout(local_size_x = 1) in;\n#include "depthpeel/peel_state.glsl"\nvoid main() {}\n')
     (root / "depthpeel").symlink_to(GLSL_ROOT / "depthpeel")
-    glctx.ctx.compute_shader(assemble("entry.comp", {"NUM_LEAVES": 3}, root=root).text).release()
+    glctx.ctx.compute_shader(assemble("entry.comp", {"NUM_LEAVES": 3, "PEEL_GROUP_CAPACITY": 8}, root=root).text).release()
 
 
 def test_peel_ray_stride_follows_std430():
@@ -254,7 +285,7 @@ def test_layer_kernel_shares_the_walk_with_the_fragment_list_kernel(glctx):
         src = r.shader_source(look_at((0, 0, 0), size=8))
     finally:
         r.release()
-    assert "void crossGroup(" in src and "void integrateSegment(" in src
+    assert "void crossFragment(" in src and "void groupSurface(" in src and "void integrateSegment(" in src
     assert "MAX_FRAGMENTS" not in src  # no K cap in peeling
     assert "#define HAS_CSG 1" in src
     for entry in ("fraglist/raycast.comp", "depthpeel/layer.comp"):

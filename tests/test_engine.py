@@ -6,17 +6,21 @@ different triangles by the GPU's fill rule and the reference's closed test), RMS
 What remains is 16-bit voxel quantization, the 4096-entry TF table (nearest entry), float32 arithmetic
 and the texture unit's interpolation weights.
 """
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import glvol
+from glvol.errors import TruncatedImageWarning
 from glvol.reference import render_reference
 from glvol.scene import (Camera, Difference, Intersection, Leaf, Light, Material, Mesh, Phong, Scene, Surface,
                          TransferFunction, Union, Volume, transform)
 
 from imagecompare import Tolerance, compare
-from scenes import (blob_volume, cool_tf, look_at, material_box_scene, multi_volume_csg_scene, ramp_volume,
-                    shaded_scene, warm_tf)
+from scenes import (blob_volume, box_copies, cool_tf, look_at, material_box_scene, multi_volume_csg_scene, ramp_volume,
+                    shaded_scene, staggered_faces_scene, warm_tf)
 
 REFERENCE_TOLERANCE = Tolerance(max_abs=0.01, rms=0.003, bad_fraction=0.005, bad_threshold=0.01)
 
@@ -96,6 +100,82 @@ def test_a_minus_a_is_empty(glctx):
 def test_a_op_a_equals_a(glctx, op):
     scene, single = _two_copies(op)
     compare(gpu(scene, CAM), gpu(single, CAM), Tolerance(1e-6, 1e-7), f"a-{op.__name__}-a")
+
+
+@pytest.mark.parametrize("exact", [False, True], ids=["k-sorted", "exact"])
+def test_a_minus_eight_copies_of_a_is_empty(glctx, exact):
+    """Nine coincident fragments per face: more than the eight a group once held (then split in
+    two, and the second half drew surfaces of a region that does not exist)."""
+    for count in (8, 9, 15):
+        a, *copies = box_copies(count + 1, 0.1)
+        image = gpu(Scene([Difference(a, *copies)]), CAM, exact_fragments=exact)
+        assert np.abs(image).max() == 0.0, f"A - ({count} copies of A)"
+
+
+def test_a_union_many_copies_of_a_equals_a(glctx):
+    # One copy with the interior, the others pure regions (contents of overlapping leaves add).
+    copies = box_copies(1, 0.1) + box_copies(15)
+    compare(gpu(Scene([Union(*copies)]), CAM), gpu(Scene(box_copies(1, 0.1)), CAM), Tolerance(1e-6, 1e-7), "a-union-16-copies")
+
+
+def _disjoint_pair():
+    a = Leaf(material=Material((1, 0.5, 0), 0.08, Surface((1, 1, 1), 0.4)), boundary=Mesh.box((0, 0, 0), (10, 10, 10)), name="A")
+    b = Leaf(material=Material((0.2, 0.6, 1), 0.05, Surface((0.8, 1, 0.8), 0.3)), boundary=Mesh.sphere(5, (18, 5, 5)), name="B")
+    return a, b
+
+
+def test_a_union_b_equals_b_union_a(glctx):
+    a, b = _disjoint_pair()
+    overlapping = Leaf(material=Material((0.2, 0.6, 1), 0.05, Surface((0.8, 1, 0.8), 0.3)), boundary=Mesh.sphere(6, (8, 5, 5)))
+    for other in (b, overlapping):
+        ab, ba = gpu(Scene([Union(a, other)]), CAM), gpu(Scene([Union(other, a)]), CAM)
+        assert ab[..., 3].max() > 0.3
+        compare(ab, ba, Tolerance(1e-6, 1e-7), f"a-union-b-{other.name}")
+
+
+def test_a_minus_disjoint_b_equals_a(glctx):
+    a, b = _disjoint_pair()
+    compare(gpu(Scene([Difference(a, b)]), CAM), gpu(Scene([a]), CAM), Tolerance(1e-6, 1e-7), "a-minus-disjoint-b")
+
+
+def test_coincident_faces_group_from_the_first_fragment_in_both_renderers(glctx):
+    scene, cam = staggered_faces_scene()  # front faces 0, 1e-4 and 2e-4 mm apart, tolerance 1.5e-4 mm
+    image = gpu(scene, cam)
+    np.testing.assert_allclose(image[..., 3], 1 - 0.5 * 0.5, atol=1e-6)  # A's surface, then the cut surface of B
+    compare(image, render_reference(scene, cam), REFERENCE_TOLERANCE, "grouped-from-the-first-fragment")
+
+
+# --- the eye on a surface -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e-6, 1e-5, 5e-5], ids=["on", "1e-6", "1e-5", "5e-5"])
+def test_eye_within_the_group_tolerance_of_a_face_starts_behind_it(glctx, offset):
+    """The eye on (or within 1e-4 mm of) the box's y = 0 face: that face is no fragment in
+    either renderer (docs/rendering-model.md), so looking in, the ray starts inside and only the
+    back face is drawn; looking along or away from the face, nothing of it is drawn either."""
+    scene = material_box_scene(0.05, surface=Surface((1, 1, 1), 0.5))
+    eye = (10, -offset, 10)
+    looks = {"in": ((10, 20, 10), (0, 0, 1)), "along": ((10, -offset, 30), (0, 1, 0)), "oblique": ((13, 20, 17), (0, 0, 1))}
+    for name, (target, up) in looks.items():
+        cam = Camera(eye=eye, target=target, up=up, fov_y=50, width=16, height=16)
+        image, _ = against_reference(scene, cam, f"eye-on-face-{name}-{offset:g}")
+        if name == "in":  # 20 mm of sigma 0.05, then the back face's 0.5
+            assert image[8, 8, 3] == pytest.approx(1 - np.exp(-1.0) * 0.5, abs=1e-3)
+
+
+def test_eye_beyond_the_group_tolerance_of_a_face_draws_it(glctx):
+    scene = material_box_scene(0.05, surface=Surface((1, 1, 1), 0.5))
+    cam = Camera(eye=(10, -1e-3, 10), target=(10, 20, 10), up=(0, 0, 1), fov_y=50, width=16, height=16)
+    image, _ = against_reference(scene, cam, "eye-near-face")
+    assert image[8, 8, 3] == pytest.approx(1 - 0.5 * np.exp(-1.0) * 0.5, abs=1e-3)
+
+
+def test_orthographic_eye_plane_on_a_face_starts_behind_it(glctx):
+    scene = material_box_scene(0.05, surface=Surface((1, 1, 1), 0.5))
+    cam = Camera(eye=(10, 0, 10), target=(10, 20, 10), up=(0, 0, 1), projection="orthographic", ortho_height=10.0,
+                 width=16, height=16)
+    image, _ = against_reference(scene, cam, "ortho-eye-plane-on-face")
+    assert image[8, 8, 3] == pytest.approx(1 - np.exp(-1.0) * 0.5, abs=1e-3)
 
 
 # --- the camera inside or on objects ----------------------------------------------------
@@ -222,14 +302,20 @@ def slabs_scene(count=20, sigma=0.02):
     return Scene(mats)
 
 
-def test_depth_complexity_above_k_is_reported_and_bounded(glctx):
+SLAB_CAM = Camera(eye=(0, -30, 0), target=(0, 0, 0), up=(0, 0, 1), fov_y=30, width=24, height=24)
+
+
+def test_depth_complexity_above_k_warns_counts_the_pixels_and_stays_bounded(glctx):
     scene = slabs_scene(20)
-    cam = Camera(eye=(0, -30, 0), target=(0, 0, 0), up=(0, 0, 1), fov_y=30, width=24, height=24)
+    cam = SLAB_CAM
     exact = glvol.FragmentListRenderer(scene, glvol.RenderOptions(exact_fragments=True, early_termination=1.0)).render(cam)
-    capped = glvol.FragmentListRenderer(scene, glvol.RenderOptions(max_fragments=16, early_termination=1.0)).render(cam)
+    with pytest.warns(TruncatedImageWarning, match=r"^\d+ of 576 pixels had more than K=16 fragments") as caught:
+        capped = glvol.FragmentListRenderer(scene, glvol.RenderOptions(max_fragments=16, early_termination=1.0)).render(cam)
+    assert len(caught) == 1 and caught[0].filename == __file__  # points at the caller's render() line
     assert exact.stats["max_depth"] == 40 and exact.stats["overflow_pixels"] == 0
-    assert capped.stats["overflow_pixels"] > 0
-    assert any("more than K=16" in line for line in capped.log)
+    assert exact.truncated_pixels == 0 and exact.truncation is None
+    assert capped.truncated_pixels == capped.stats["overflow_pixels"] > 0
+    assert "max_fragments" in capped.truncation and not any("K=16" in line for line in capped.log)  # said once
     # Dropping the farthest fragments changes a pixel by at most the light they could add
     # behind the kept ones: |exact - capped| <= T after the kept layers = 1 - alpha(capped).
     err = np.abs(capped.image - exact.image).max(axis=-1)
@@ -237,6 +323,29 @@ def test_depth_complexity_above_k_is_reported_and_bounded(glctx):
     assert err.max() > 0 and np.all(err <= bound + 1e-4), (err.max(), bound.min())
     full = gpu(scene, cam, max_fragments=64, early_termination=1.0)
     compare(full, exact.image, Tolerance(1e-5, 1e-6), "k64-vs-exact")
+
+
+def test_truncation_error_refuses_a_frame_that_drops_fragments(glctx):
+    options = glvol.RenderOptions(max_fragments=16, truncation="error")
+    with pytest.raises(glvol.errors.TruncatedImageError, match=r"more than K=16 fragments .*truncation='error'"):
+        glvol.FragmentListRenderer(slabs_scene(20), options).render(SLAB_CAM)
+    with pytest.raises(glvol.errors.TruncatedImageError, match="more than K=16"):
+        glvol.render(slabs_scene(20), SLAB_CAM, max_fragments=16, truncation="error")
+    assert glvol.FragmentListRenderer(slabs_scene(20), options.with_(max_fragments=64)).render(SLAB_CAM).truncated_pixels == 0
+
+
+def test_glvol_render_cli_says_once_that_a_frame_was_truncated_and_can_refuse_it(glctx, tmp_path, capsys):
+    from cli.main import main
+
+    scene_file = str(Path(__file__).resolve().parents[1] / "examples" / "csg_cut.toml")
+    out = str(tmp_path / "cut.png")
+    assert main(["render", scene_file, "-o", out, "--width", "32", "--height", "24", "--max-layers", "2"]) == 0
+    warned = [line for line in capsys.readouterr().err.splitlines() if line.startswith("glvol: warning:")]
+    assert len(warned) == 1 and re.match(r"glvol: warning: \d+ of 768 pixels had more than K=2 fragments", warned[0])
+    assert main(["render", scene_file, "-o", out, "--width", "32", "--height", "24", "--max-layers", "2",
+                 "--truncation", "error"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("glvol: error: ") and "more than K=2" in err[0]
 
 
 def test_fragment_pool_grows_and_redoes_the_frame(glctx):
@@ -371,3 +480,71 @@ def test_more_lights_than_the_light_uniform_block_holds_is_a_clear_error(glctx):
     scene.lights = [Light("headlight", intensity=0.001)] * (MAX_LIGHTS + 1)
     with pytest.raises(glvol.SceneError, match=f"at most {MAX_LIGHTS} fit the light uniform block"):
         glvol.render(scene, look_at((10, 10, 10), size=8))
+
+
+# --- extreme values: rendered in float64, or refused with the value and the fix -----------------
+
+
+def _huge_volume(lo=-3e38, hi=3e38):
+    """The ramp's values spread over [lo, hi] in float32 (their difference overflows float32)."""
+    data = ramp_volume(16).data.astype(np.float64)
+    return Volume((lo + (hi - lo) * data / data.max()).astype(np.float32), name="huge")
+
+
+def test_float32_values_near_their_limit_render_as_the_reference(glctx):
+    tf = TransferFunction([[-3e38, 1, 1, 1, 0.0], [3e38, 1, 0.5, 0.2, 0.6]])
+    scene = Scene([Leaf(volume=_huge_volume(), transfer_function=tf)])
+    image, _ = against_reference(scene, look_at((8, 10, 6), distance=80, size=24), "float32-extremes")
+    assert image[..., 3].max() > 0.5
+
+
+def test_a_constant_volume_at_3e38_renders_its_one_value(glctx):
+    """value_range gives min + 1 to a constant volume, which rounds back to min at 3e38."""
+    tf = TransferFunction([[0, 1, 1, 1, 0.0], [3.4e38, 1, 0.5, 0.2, 0.5]])
+    scene = Scene([Leaf(volume=Volume(np.full((8, 8, 8), 3e38, np.float32)), transfer_function=tf)])
+    image, _ = against_reference(scene, look_at((3.5, 3.5, 3.5), distance=60, size=16), "constant-3e38")
+    assert image[8, 8, 3] > 0.5
+
+
+@pytest.mark.parametrize("points, message", [
+    ([[-1e308, 1, 1, 1, 0], [0, 1, 1, 1, 0], [50, 1, 1, 1, 0.5], [1e308, 1, 1, 1, 1]],
+     r"spans \[-1e\+308, 1e\+308\], wider than float64 can subtract .*drop the extreme points"),
+    ([[-1e300, 1, 1, 1, 0], [0, 1, 1, 1, 0], [50, 1, 1, 1, 0.5], [1e300, 1, 1, 1, 1]],
+     r"changes by 0\.5 within the volume's values \[0, 86\], but its 4096-entry table over \[-1e\+300, 1e\+300\] "
+     r"has entries 4\.88e\+296 apart.*narrow the TF's values"),
+], ids=["1e308", "1e300"])
+def test_a_transfer_function_no_renderer_can_resolve_is_refused_by_both(glctx, points, message):
+    scene = Scene([Leaf(volume=ramp_volume(16), transfer_function=TransferFunction(points), name="ct")])
+    cam = look_at((8, 10, 6), distance=80, size=8)
+    with pytest.raises(glvol.SceneError, match=r"^leaf 'ct': transfer function 'tf' " + message):
+        gpu(scene, cam)
+    with pytest.raises(glvol.SceneError, match=message):
+        render_reference(scene, cam)
+
+
+def test_a_closed_mesh_that_encloses_no_volume_is_refused_by_both(glctx):
+    box = Mesh.box((0, 0, 0), (10, 10, 10))
+    flat = Mesh(box.vertices * [1, 1, 0], box.faces, name="flat")  # closed and 2-manifold, zero thickness
+    scene = Scene([Leaf(material=Material((1, 1, 1), 0.1, Surface((1, 1, 1), 0.5)), boundary=flat, name="sheet")])
+    cam = look_at((5, 5, 0), distance=60, size=8)
+    message = r"leaf 'sheet': boundary mesh 'flat' encloses no volume .*give the flat part a thickness"
+    with pytest.raises(glvol.MeshError, match=message):
+        gpu(scene, cam)
+    with pytest.raises(glvol.MeshError, match=message):
+        render_reference(scene, cam)
+
+
+@pytest.mark.parametrize("leaf, message", [
+    (lambda: Leaf(volume=ramp_volume(12), transfer_function=TransferFunction([[0, 1, 1, 1, 0], [80, 1, 1, 1, 0.5]],
+                                                                              unit_distance=1e-300), name="ct"),
+     r"leaf 'ct': transfer function 'tf' unit_distance 1e-300 mm makes extinctions up to 1\.38e\+301 /mm, above the "
+     r"1e\+30 /mm the GPU composites in float32; use a unit_distance of 1e-30 mm or more"),
+    (lambda: Leaf(material=Material((1, 1, 1), 1e300), boundary=Mesh.box((0, 0, 0), (10, 10, 10)), name="lead"),
+     r"leaf 'lead': material extinction 1e\+300 /mm is above the 1e\+30 /mm the GPU composites in float32"),
+], ids=["unit-distance", "extinction"])
+def test_extinctions_beyond_float32_are_refused_by_the_gpu_and_opaque_in_the_reference(glctx, leaf, message):
+    scene = Scene([leaf()])
+    cam = look_at((5, 5, 5), distance=60, size=8)
+    with pytest.raises(glvol.SceneError, match=message):
+        gpu(scene, cam)
+    assert render_reference(scene, cam)[4, 4, 3] == pytest.approx(1.0)  # float64 renders it: opaque

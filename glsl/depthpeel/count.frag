@@ -9,6 +9,7 @@
 
 #include "depthpeel/peel_state.glsl"
 #include "lib/camera.glsl"
+#include "lib/fragment_record.glsl"
 
 in vec3 vWorld;
 
@@ -18,7 +19,7 @@ uniform uint viewportWidth;
 
 void main() {
     float t = cameraRayParameter(vWorld);
-    if (t < 0.0) discard;  // behind an orthographic camera's eye plane
+    if (fragmentAtRayOrigin(t)) discard;  // on the eye (plane) or behind an orthographic camera's eye plane
     bool back = gl_FrontFacing == flipWinding;
     uint pixel = uint(gl_FragCoord.y) * viewportWidth + uint(gl_FragCoord.x);
     atomicAdd(peelRays[pixel].inside[leafIndex], back ? 1 : -1);

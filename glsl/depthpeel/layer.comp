@@ -7,7 +7,7 @@
 //
 // Reads defines: NUM_LEAVES, NUM_VOLUMES, HAS_CSG, NUM_CSG_NODES, HAS_MATERIALS, HAS_SURFACES,
 //   HAS_VOLUME_SHADING, NUM_LIGHTS, MODE_MIP, ORTHOGRAPHIC, ACTIVE_SLOTS, TF_TABLE_SIZE,
-//   GROUP_EPSILON_ABS, GROUP_EPSILON_REL, MAX_GROUP.
+//   GROUP_EPSILON_ABS, GROUP_EPSILON_REL, PEEL_GROUP_CAPACITY.
 // Uniforms: see the included libraries, plus viewportSize, firstLayer, lastLayer.
 
 layout(local_size_x = TILE_SIZE, local_size_y = TILE_SIZE) in;
@@ -20,10 +20,11 @@ layout(local_size_x = TILE_SIZE, local_size_y = TILE_SIZE) in;
 
 layout(std430, binding = BINDING_RAY_STATS) coherent buffer PeelStats {
     uint statSamples;              // volume sample steps taken
-    uint statGroupOverflowPixels;  // pixel-layers with more than MAX_GROUP coincident fragments
+    uint statGroupOverflowPixels;  // pixel-layers whose group outgrew PEEL_GROUP_CAPACITY (frame repeated)
     uint statCappedPixels;         // pixels with fragments left after the last allowed layer
     uint statMaxLayers;            // largest number of layers of a pixel
     uint statFragments;            // fragments crossed
+    uint statLargestGroup;         // most fragments of one pixel-layer group (the record size a repeat needs)
 };
 
 layout(rgba32f, binding = IMAGE_UNIT_OUTPUT) uniform writeonly image2D outputImage;
@@ -32,27 +33,37 @@ uniform uvec2 viewportSize;
 uniform bool firstLayer;  // pixels without any fragment write their (empty) result once
 uniform bool lastLayer;   // the layer cap: pixels that still have a next layer are counted
 
-// This layer's group, sorted by (t, meta) so the surface chosen among coincident fragments
-// does not depend on the order in which the rasterizer delivered them.
-FragmentGroup loadGroup(uint p) {
-    FragmentGroup group;
-    group.size = int(min(peelGroups[p].count, uint(MAX_GROUP)));
-    for (int g = 0; g < group.size; ++g) {
+// Sorts this layer's group record in place by (t, meta), so the surface chosen among coincident
+// fragments does not depend on the order in which the rasterizer delivered them; returns its size.
+uint sortGroup(uint p) {
+    uint size = min(peelGroups[p].count, uint(PEEL_GROUP_CAPACITY));
+    for (uint g = 1u; g < size; ++g) {
         float t = peelGroups[p].t[g];
         uint meta = peelGroups[p].meta[g];
         uint normal = peelGroups[p].normal[g];
-        int j = g;
-        while (j > 0 && (group.t[j - 1] > t || (group.t[j - 1] == t && group.meta[j - 1] > meta))) {
-            group.t[j] = group.t[j - 1];
-            group.meta[j] = group.meta[j - 1];
-            group.normal[j] = group.normal[j - 1];
+        uint j = g;
+        while (j > 0u && (peelGroups[p].t[j - 1u] > t || (peelGroups[p].t[j - 1u] == t && peelGroups[p].meta[j - 1u] > meta))) {
+            peelGroups[p].t[j] = peelGroups[p].t[j - 1u];
+            peelGroups[p].meta[j] = peelGroups[p].meta[j - 1u];
+            peelGroups[p].normal[j] = peelGroups[p].normal[j - 1u];
             --j;
         }
-        group.t[j] = t;
-        group.meta[j] = meta;
-        group.normal[j] = normal;
+        peelGroups[p].t[j] = t;
+        peelGroups[p].meta[j] = meta;
+        peelGroups[p].normal[j] = normal;
     }
-    return group;
+    return size;
+}
+
+// Crosses this layer's group (lib/segment_walk.glsl) and returns the t of its last fragment.
+float crossLayerGroup(inout RayState s, Ray ray, uint p, uint size, float tFront) {
+    beginGroup();
+    for (uint g = 0u; g < size; ++g) crossFragment(peelGroups[p].meta[g]);
+    endGroupCrossing();
+#if GROUP_SURFACES
+    for (uint g = 0u; g < size; ++g) groupSurface(s, ray, peelGroups[p].t[g], peelGroups[p].meta[g], peelGroups[p].normal[g]);
+#endif
+    return size > 0u ? peelGroups[p].t[size - 1u] : tFront;
 }
 
 void main() {
@@ -89,11 +100,11 @@ void main() {
 #endif
     uint groupCount = peelGroups[p].count;
     if (!finished) {
-        FragmentGroup group = loadGroup(p);
-        crossGroup(s, ray, group);
-        tPrevious = group.size > 0 ? group.t[group.size - 1] : tFront;
-        if (groupCount > uint(MAX_GROUP)) atomicAdd(statGroupOverflowPixels, 1u);
-        atomicAdd(statFragments, uint(group.size));
+        uint size = sortGroup(p);
+        tPrevious = crossLayerGroup(s, ray, p, size, tFront);
+        if (groupCount > uint(PEEL_GROUP_CAPACITY)) atomicAdd(statGroupOverflowPixels, 1u);
+        atomicMax(statLargestGroup, groupCount);
+        atomicAdd(statFragments, size);
 #if HAS_SURFACES && !MODE_MIP
         finished = rayTerminated(s);
 #endif

@@ -7,6 +7,9 @@
 // group is the next layer's front (atomicMin into PeelDepth.next).
 // Only fragments behind the group survive: the host's samples-passed query counts them, and
 // zero means this layer was the last. (Stores and atomics before a discard take effect.)
+// A group with more fragments than its record holds (PEEL_GROUP_CAPACITY) is still counted in
+// full: the host then grows the records and repeats the frame, so no group is ever split.
+// Reads defines: PEEL_GROUP_CAPACITY (depthpeel/peel_state.glsl).
 // Uniforms: leafIndex, flipWinding, viewportWidth.
 
 #include "depthpeel/peel_state.glsl"
@@ -25,13 +28,13 @@ void main() {
     uint frontKey = peelDepths[pixel].front;
     if (frontKey == PEEL_NONE) discard;  // no layer left: the ray ended or terminated early
     float t = cameraRayParameter(vWorld);
-    if (t < 0.0) discard;
+    if (fragmentAtRayOrigin(t)) discard;
     uint key = peelDepthKey(t);
     if (key < frontKey) discard;  // crossed in an earlier layer
     float tFront = uintBitsToFloat(frontKey);
     if (t - tFront <= groupTolerance(tFront)) {
         uint slot = atomicAdd(peelGroups[pixel].count, 1u);
-        if (slot < uint(MAX_GROUP)) {
+        if (slot < uint(PEEL_GROUP_CAPACITY)) {
             bool back = gl_FrontFacing == flipWinding;
             peelGroups[pixel].t[slot] = t;
             peelGroups[pixel].meta[slot] = packFragmentMeta(leafIndex, back);

@@ -19,7 +19,7 @@ uniform uint nodeCapacity;
 
 void main() {
     float t = cameraRayParameter(vWorld);
-    if (t < 0.0) discard;  // behind an orthographic camera's eye plane
+    if (fragmentAtRayOrigin(t)) discard;  // on the eye (plane) or behind an orthographic camera's eye plane
     uint index = atomicAdd(fragmentRequested, 1u);
     if (index >= nodeCapacity) return;
     // Outward-oriented meshes: a front-facing fragment is where the ray enters the leaf.

@@ -6,7 +6,7 @@
 //
 // Reads defines: NUM_LEAVES, NUM_VOLUMES, HAS_CSG, NUM_CSG_NODES, HAS_MATERIALS, HAS_SURFACES,
 //   HAS_VOLUME_SHADING, NUM_LIGHTS, MODE_MIP, MAX_FRAGMENTS, EXACT_FRAGMENTS, ORTHOGRAPHIC,
-//   TF_TABLE_SIZE, GROUP_EPSILON_ABS, GROUP_EPSILON_REL, MAX_GROUP.
+//   TF_TABLE_SIZE, GROUP_EPSILON_ABS, GROUP_EPSILON_REL.
 // Uniforms: see the included libraries, plus pixelCount and viewportWidth.
 
 layout(local_size_x = RAY_GROUP_SIZE) in;
@@ -64,22 +64,30 @@ void main() {
         integrateSegment(s, ray, tPrevious, t);
         if (rayTerminated(s)) break;
 #endif
-        // Cross all fragments at (almost) the same depth together, so coincident faces of
-        // different leaves (A - A, A u A) switch the inside state at once.
-        FragmentGroup group;
-        group.size = 0;
+        // Cross all fragments within the group tolerance of the group's first fragment together,
+        // so coincident faces of different leaves (A - A, A u A) switch the inside state at once,
+        // however many there are. The group is walked twice: crossing, then its surfaces.
         float tGroup = t;
         float tolerance = groupTolerance(tGroup);
-        while (pending && t - tGroup <= tolerance && group.size < MAX_GROUP) {
-            group.t[group.size] = t;
-            group.meta[group.size] = fragmentNodes[node].meta;
-            group.normal[group.size] = fragmentNodes[node].normal;
-            ++group.size;
+#if GROUP_SURFACES
+        FragmentCursor groupCursor = cursor;  // replays the group for its surfaces
+        uint groupNode = node;
+#endif
+        uint groupSize = 0u;
+        beginGroup();
+        while (pending && t - tGroup <= tolerance) {
+            crossFragment(fragmentNodes[node].meta);
+            ++groupSize;
             tPrevious = t;
             pending = nextFragment(cursor, t, node);
         }
-        crossGroup(s, ray, group);
-#if HAS_SURFACES && !MODE_MIP
+        endGroupCrossing();
+#if GROUP_SURFACES
+        float tSurface = tGroup;
+        for (uint g = 0u; g < groupSize; ++g) {
+            if (g > 0u) nextFragment(groupCursor, tSurface, groupNode);
+            groupSurface(s, ray, tSurface, fragmentNodes[groupNode].meta, fragmentNodes[groupNode].normal);
+        }
         if (rayTerminated(s)) break;
 #endif
     }

@@ -1,9 +1,8 @@
 // One ray-boundary fragment, independent of where it is stored (the fragment-list pool or the
-// depth-peeling group record), and the tolerance that groups coincident fragments (thesis 3.2.2;
-// docs/rendering-model.md, "Segments and the active set").
+// depth-peeling group record), the tolerance that groups coincident fragments and the rule for
+// fragments at the ray origin (thesis 3.2.2; docs/rendering-model.md, "Segments and the active set").
 //
-// Reads defines: MAX_GROUP (layout constant: fragments crossed as one group),
-//   GROUP_EPSILON_ABS (world mm, default 1e-4), GROUP_EPSILON_REL (default 1e-6).
+// Reads defines: GROUP_EPSILON_ABS (world mm, default 1e-4), GROUP_EPSILON_REL (default 1e-6).
 //
 // Packed fields:
 //   meta    uint   bits 0-15 leaf index, bit 31 set for a back-facing (exiting) fragment
@@ -46,11 +45,21 @@ vec3 unpackNormal(uint encoded) {
     return normalize(n);
 }
 
-// Fragments at t belong to the group that starts at tGroup when t - tGroup <= tolerance, with
-// tolerance = GROUP_EPSILON_ABS + GROUP_EPSILON_REL |tGroup|: coincident faces of different
-// leaves (A - A, A u A) are crossed together. Both renderers classify with this one expression.
+// Fragments at t belong to the group that starts at tGroup (its first fragment) when
+// t - tGroup <= tolerance, with tolerance = GROUP_EPSILON_ABS + GROUP_EPSILON_REL |tGroup|:
+// coincident faces of different leaves (A - A, A u A) are crossed together, however many. The
+// tolerance is anchored at the group's first fragment, not chained from fragment to fragment,
+// so a group spans at most one tolerance. Both renderers classify with this one expression.
 float groupTolerance(float tGroup) {
     return GROUP_EPSILON_ABS + GROUP_EPSILON_REL * abs(tGroup);
+}
+
+// A fragment within the group tolerance of the ray origin (t <= GROUP_EPSILON_ABS) is no
+// fragment: the eye (or the orthographic eye plane) lies on that boundary, where the rasterizer
+// sees the face edge-on and may or may not produce it. Such fragments are neither counted in the
+// inside state nor drawn, so the ray starts on the side its direction points to.
+bool fragmentAtRayOrigin(float t) {
+    return t <= groupTolerance(0.0);
 }
 
 #endif

@@ -71,13 +71,14 @@ struct VolumeRay {
     vec3 step;    // increment per sample
     vec4 tfMap;   // copy of the leaf's tfMap (no storage-buffer load per sample)
     int leaf;
+    // Atlas coordinates of the first and last voxel centres: value fetches are clamped to them.
+    vec3 voxelLo;
+    vec3 voxelHi;
 #if PHONG_VOLUME_SHADING
     // Copies of the leaf's shading fields: loading them from the storage buffer per sample
     // cost a quarter of a shaded frame on llvmpipe.
     int flags;
     vec3 texel;
-    vec3 voxelLo;
-    vec3 voxelHi;
     mat3 gradientToWorld;
     vec4 phong;
 #endif
@@ -124,11 +125,11 @@ void setupVolumeRays(Ray ray, float t0, float d, out VolumeRay slot0, out Volume
         vr.step = mat3(m) * (ray.direction * d);
         vr.tfMap = leaves[v].tfMap;
         vr.leaf = v;
+        vr.voxelLo = leaves[v].atlasVoxelLo.xyz;
+        vr.voxelHi = leaves[v].atlasVoxelHi.xyz;
 #if PHONG_VOLUME_SHADING
         vr.flags = leaves[v].info.x;
         vr.texel = leaves[v].atlasTexel.xyz;
-        vr.voxelLo = leaves[v].atlasVoxelLo.xyz;
-        vr.voxelHi = leaves[v].atlasVoxelHi.xyz;
         vr.gradientToWorld = mat3(leaves[v].gradientToWorld);
         vr.phong = leaves[v].volumePhong;
 #endif
@@ -154,18 +155,30 @@ vec3 shadeVolumeSample(VolumeRay vr, vec3 a, vec3 albedo, Ray ray, float t) {
 }
 #endif
 
+#if NUM_VOLUMES > 0
+// Normalized value w of a volume at atlas point a, clamped to the slot's voxel centres: the
+// clamp-to-edge of docs/rendering-model.md wherever a sample lies. The slot's one-voxel border
+// gives the same value inside the box of whole voxels; a boundary mesh that reaches past the
+// box would otherwise read the neighbouring slot (another volume) or the atlas's edge.
+float volumeValue(VolumeRay vr, vec3 a) {
+    return sampleAtlas(clamp(a, vr.voxelLo, vr.voxelHi));
+}
+#endif
+
 #if !MODE_MIP
 #if NUM_VOLUMES > 0
-// Adds one volume's extinction and extinction-weighted emission at sample i.
+// Adds one volume's extinction and extinction-weighted emission at sample i. Gradient taps
+// take the unclamped point (atlasGradient clamps each tap), as the reference's central
+// differences of the clamped field do.
 void accumulateVolumeSample(VolumeRay vr, uint i, Ray ray, float tMid, inout float sigma, inout vec3 emission) {
     vec3 a = vr.start + float(i) * vr.step;
 #if HAS_SHADOWS
-    float w = sampleAtlas(a);
+    float w = volumeValue(vr, a);
     vec4 tf = transferLookup(vr.tfMap, transferCoordinate(vr.tfMap, w));
     vec3 c = tf.rgb;
     if (tf.a > 0.0 && (leaves[vr.leaf].info.x & LEAF_EMISSION_ONLY) == 0) c = lightVolumeSample(vr.leaf, a, w, c, ray, tMid);
 #else
-    vec4 tf = transferLookup(vr.tfMap, transferCoordinate(vr.tfMap, sampleAtlas(a)));
+    vec4 tf = transferLookup(vr.tfMap, transferCoordinate(vr.tfMap, volumeValue(vr, a)));
     vec3 c = tf.rgb;
 #endif
 #if PHONG_VOLUME_SHADING
@@ -261,7 +274,7 @@ struct MipState {
 };
 
 void mipVolumeSample(VolumeRay vr, uint i, inout MipState m) {
-    float u = transferCoordinate(vr.tfMap, sampleAtlas(vr.start + float(i) * vr.step));
+    float u = transferCoordinate(vr.tfMap, volumeValue(vr, vr.start + float(i) * vr.step));
     if (u > m.u) { m.u = u; m.leaf = vr.leaf; }
 }
 

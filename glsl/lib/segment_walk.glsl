@@ -4,8 +4,15 @@
 // (glsl/depthpeel/layer.comp): both walk segment, group, segment, ... and differ only in where
 // the next group comes from (a sorted per-pixel list, or one peeled layer).
 //
-// Reads defines: MAX_GROUP (layout constant), NUM_LEAVES, HAS_CSG, NUM_CSG_NODES, HAS_SURFACES
-//   (0 | 1, default 0), MODE_MIP (0 | 1, default 0), NUM_LIGHTS (with HAS_SURFACES).
+// A group has no size limit: the kernel streams its fragments through the calls below, in
+// fragment order (t ascending), so nothing per fragment is stored here:
+//   beginGroup();                                  // the item values before the group
+//   for each fragment: crossFragment(meta);        // the inside counters
+//   endGroupCrossing();                            // CSG for the next segment
+//   for each fragment again: groupSurface(s, ray, t, meta, normal);   // HAS_SURFACES only
+//
+// Reads defines: NUM_LEAVES, HAS_CSG, NUM_CSG_NODES, HAS_SURFACES (0 | 1, default 0),
+//   MODE_MIP (0 | 1, default 0), NUM_LIGHTS (with HAS_SURFACES).
 // Reads and writes insideCount (lib/csg.glsl); composites surfaces into a RayState.
 #ifndef GLVOL_SEGMENT_WALK_GLSL
 #define GLVOL_SEGMENT_WALK_GLSL
@@ -25,42 +32,43 @@
 #include "lib/surface.glsl"
 #endif
 
-// The fragments of one group in fragment order (t ascending): ray parameter (world mm),
-// packed meta and normal (lib/fragment_record.glsl).
-struct FragmentGroup {
-    int size;
-    float t[MAX_GROUP];
-    uint meta[MAX_GROUP];
-    uint normal[MAX_GROUP];
-};
+#define GROUP_SURFACES (HAS_SURFACES && !MODE_MIP)
 
-// Crosses every fragment of the group at once: each front fragment adds 1 to its leaf's inside
-// counter, each back fragment subtracts 1, then the CSG tree is evaluated for the next segment.
-// Each top-level item whose value changed draws one surface: the first fragment of the group
-// that belongs to the item and whose leaf has a visible surface.
-void crossGroup(inout RayState s, Ray ray, FragmentGroup group) {
-#if HAS_SURFACES
-    bool before[MAX_GROUP];
-    for (int g = 0; g < group.size; ++g) before[g] = itemValue(int(fragmentLeaf(group.meta[g])));
+#if GROUP_SURFACES
+// Value of each leaf's top-level item before the group; an item whose surface was drawn in this
+// group is set to its value after it, so each item draws at most one surface per group.
+bool itemBefore[NUM_LEAVES];
 #endif
-    for (int g = 0; g < group.size; ++g) {
-        uint meta = group.meta[g];
-        insideCount[fragmentLeaf(meta)] += fragmentIsBack(meta) ? -1 : 1;
-    }
-    evaluateCsg();
-#if HAS_SURFACES && !MODE_MIP
-    int shaded[MAX_GROUP];
-    int shadedCount = 0;
-    for (int g = 0; g < group.size; ++g) {
-        int leaf = int(fragmentLeaf(group.meta[g]));
-        int item = itemKey(leaf);
-        bool done = false;
-        for (int k = 0; k < shadedCount; ++k) done = done || shaded[k] == item;
-        if (done || itemValue(leaf) == before[g] || leaves[leaf].surface.a <= 0.0) continue;
-        compositeSurface(s, leaf, group.t[g], unpackNormal(group.normal[g]), ray);
-        shaded[shadedCount++] = item;
-    }
+
+void beginGroup() {
+#if GROUP_SURFACES
+    for (int leaf = 0; leaf < NUM_LEAVES; ++leaf) itemBefore[leaf] = itemValue(leaf);
 #endif
 }
+
+// A front fragment adds 1 to its leaf's inside counter, a back fragment subtracts 1.
+void crossFragment(uint meta) {
+    insideCount[fragmentLeaf(meta)] += fragmentIsBack(meta) ? -1 : 1;
+}
+
+// After the group's last fragment: the CSG tree for the next segment.
+void endGroupCrossing() {
+    evaluateCsg();
+}
+
+#if GROUP_SURFACES
+// One fragment of the group, in fragment order, after endGroupCrossing: each top-level item whose
+// value changed across the group draws one surface, at its first fragment whose leaf has a
+// visible surface.
+void groupSurface(inout RayState s, Ray ray, float t, uint meta, uint normal) {
+    int leaf = int(fragmentLeaf(meta));
+    if (itemValue(leaf) == itemBefore[leaf] || leaves[leaf].surface.a <= 0.0) return;
+    compositeSurface(s, leaf, t, unpackNormal(normal), ray);
+    int item = itemKey(leaf);
+    for (int other = 0; other < NUM_LEAVES; ++other) {
+        if (itemKey(other) == item) itemBefore[other] = itemValue(other);
+    }
+}
+#endif
 
 #endif

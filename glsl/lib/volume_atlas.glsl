@@ -1,6 +1,7 @@
 // Volume atlas sampling (thesis 3.2.5): all volumes in one normalized 16-bit 3D texture,
 // each in its own slot with one duplicated border voxel, so hardware trilinear filtering
-// clamps at the volume edge without per-sample coordinate clamping.
+// clamps at the volume edge inside the box of whole voxels. Callers clamp points that may lie
+// beyond it to the slot's voxel centres (lib/segment.glsl, volumeValue).
 //
 // Reads defines: UNIT_VOLUME_ATLAS, UNIT_GRADIENT_ATLAS (layout), HAS_GRADIENTS (0 | 1, default 1:
 //   atlasGradient is compiled; the ray kernel sets it only when shading or scattering needs
@@ -28,10 +29,10 @@ float sampleAtlas(vec3 a) {
 layout(binding = UNIT_GRADIENT_ATLAS) uniform sampler3D gradientAtlas;
 
 // Gradient of w in voxel units (dw per voxel), one fetch: the central differences at the voxel
-// centres, precomputed from the same 16-bit values and interpolated trilinearly (the slot's
-// border texels repeat the edge voxel's gradient, so no clamping to [lo, hi] is needed).
+// centres, precomputed from the same 16-bit values and interpolated trilinearly, at a clamped to
+// the slot's voxel centres [lo, hi] (beyond them: the edge voxel's gradient, never the next slot).
 vec3 atlasGradient(vec3 a, vec3 texel, vec3 lo, vec3 hi) {
-    return texture(gradientAtlas, a).xyz;
+    return texture(gradientAtlas, clamp(a, lo, hi)).xyz;
 }
 #elif HAS_GRADIENTS
 // Central-difference gradient of w in voxel units (dw per voxel), one texel apart. Taps are

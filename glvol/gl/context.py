@@ -18,6 +18,12 @@ BACKENDS = ("auto", "egl", "osmesa")
 GL_DEPTH_CLAMP = 0x864F
 GL_MAX_3D_TEXTURE_SIZE = 0x8073
 GL_MAX_SHADER_STORAGE_BLOCK_SIZE = 0x90DE
+#: GL_NVX_gpu_memory_info: dedicated video memory in KiB.
+GL_GPU_MEMORY_INFO_DEDICATED_VIDMEM_NVX = 0x9047
+#: GL_ATI_meminfo: free texture memory in KiB (the first of four integers).
+GL_TEXTURE_FREE_MEMORY_ATI = 0x87FC
+#: Renderer names of Mesa's software rasterizers: their "device memory" is the host's.
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "lavapipe")
 
 
 @dataclass(eq=False)
@@ -48,8 +54,56 @@ class GLContext:
             "max_compute_work_group_size": i.get("GL_MAX_COMPUTE_WORK_GROUP_SIZE"),
             "max_compute_work_group_count": i.get("GL_MAX_COMPUTE_WORK_GROUP_COUNT"),
             "max_compute_shared_memory": i.get("GL_MAX_COMPUTE_SHARED_MEMORY_SIZE"),
+            "memory_bytes": self.memory_bytes,
+            "memory_source": self.memory_source,
         }
         return {k: v for k, v in info.items() if v is not None}
+
+    @property
+    def memory_source(self) -> str | None:
+        """Where :attr:`memory_bytes` comes from: an extension, the host (software rasterizer), or None."""
+        extensions = self.ctx.extensions
+        if "GL_NVX_gpu_memory_info" in extensions:
+            return "GL_NVX_gpu_memory_info (dedicated video memory)"
+        if "GL_ATI_meminfo" in extensions:
+            return "GL_ATI_meminfo (free texture memory)"
+        renderer = str(self.ctx.info.get("GL_RENDERER", "")).lower()
+        if any(name in renderer for name in SOFTWARE_RENDERERS) and hasattr(os, "sysconf"):
+            return "host physical memory (software rasterizer)"
+        return None
+
+    @property
+    def memory_bytes(self) -> int | None:
+        """The device memory the scene's resources must fit in bytes, or None where the driver does
+        not tell (then only the per-object limits are checked; see glvol.render.memory)."""
+        source = self.memory_source
+        if source is None:
+            return None
+        if source.startswith("GL_NVX"):
+            return self.get_integers(GL_GPU_MEMORY_INFO_DEDICATED_VIDMEM_NVX, 1)[0] * 1024
+        if source.startswith("GL_ATI"):
+            return self.get_integers(GL_TEXTURE_FREE_MEMORY_ATI, 4)[0] * 1024
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+    def get_integers(self, pname: int, count: int) -> list:
+        """``glGetIntegerv(pname)``: the ``count`` integers of a state moderngl does not expose."""
+        import ctypes
+
+        prototype = ctypes.CFUNCTYPE(None, ctypes.c_uint, ctypes.POINTER(ctypes.c_int))
+        if self.backend == "osmesa":
+            function = self.ctx.extra._library.gl_function("glGetIntegerv", None, ctypes.c_uint, ctypes.POINTER(ctypes.c_int))
+        else:
+            egl = ctypes.CDLL("libEGL.so.1")
+            egl.eglGetProcAddress.restype = ctypes.c_void_p
+            egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+            address = egl.eglGetProcAddress(b"glGetIntegerv")
+            function = prototype(address) if address else None
+        if function is None:
+            raise UnsupportedContextError(f"{self.backend}: glGetIntegerv could not be resolved")
+        values = (ctypes.c_int * count)()
+        self.make_current()
+        function(pname, values)
+        return [int(v) for v in values]
 
     @property
     def max_3d_texture_size(self) -> int:

@@ -68,7 +68,6 @@ WORK_GROUPS = {
 CONSTANTS = {
     "FRAGMENT_NIL": 0xFFFFFFFF,  # end of a per-pixel linked list
     "TF_TABLE_SIZE": TABLE_SIZE,  # entries per transfer-function row
-    "MAX_GROUP": 8,  # coincident fragments crossed as one group (segment walk, depth-peeling group record)
     "PEEL_NONE": 0xFFFFFFFF,  # depth-peeling layer record: no (further) layer at this pixel
     "NCC_SUM_COUNT": 6,  # floats per NCC partial row: |Omega|, sum I, sum J, sum I^2, sum J^2, sum I J
 }

@@ -1,6 +1,7 @@
 """Inside state, fragment groups and CSG evaluation (docs/rendering-model.md; thesis 3.2.3, Fig. 3.5).
 
-The fragments of a ray, grouped by the group epsilon, split it into *gaps*: gap 0 is
+The fragments of a ray, grouped by the group epsilon (anchored at each group's first
+fragment, :func:`group_starts`), split it into *gaps*: gap 0 is
 ``[0, first group)``, gap j is between group j-1 and group j, and the last gap runs to
 infinity. Every gap has one inside state per leaf, from which the CSG tree gives the
 active leaves and the values of the top-level items.
@@ -66,16 +67,20 @@ class CSGTables:
         self.items = list(items)
         self.index = {id(l): i for i, l in enumerate(leaves)}
         self.item_of_leaf = np.zeros(len(leaves), np.int64)
-
-        def mark(node, item):
-            if isinstance(node, Leaf):
-                self.item_of_leaf[self.index[id(node)]] = item
-            else:
-                for c in node.children:
-                    mark(c, item)
-
-        for k, it in enumerate(self.items):
-            mark(it, k)
+        #: Every CSG node, children before parents (post-order): :meth:`evaluate` runs over this
+        #: list instead of recursing, so a tree of any depth costs one pass (as glsl/lib/csg.glsl).
+        self.postorder = []
+        for k, item in enumerate(self.items):
+            stack = [(item, False)]
+            while stack:
+                node, expanded = stack.pop()
+                if isinstance(node, Leaf):
+                    self.item_of_leaf[self.index[id(node)]] = k
+                elif expanded:
+                    self.postorder.append(node)
+                else:
+                    stack.append((node, True))
+                    stack.extend((c, False) for c in reversed(node.children))
 
     def evaluate(self, inside: np.ndarray):
         """Active leaves and top-level item values.
@@ -89,39 +94,72 @@ class CSGTables:
         active : (S, n_leaves) bool
         item_value : (S, n_items) bool
         """
-        memo = {}
+        node_value = {}
 
         def value(node):
-            key = id(node)
-            if key not in memo:
-                if isinstance(node, Leaf):
-                    memo[key] = inside[:, self.index[key]]
-                else:
-                    vals = [value(c) for c in node.children]
-                    if node.op == "union":
-                        memo[key] = np.logical_or.reduce(vals)
-                    elif node.op == "intersection":
-                        memo[key] = np.logical_and.reduce(vals)
-                    else:  # difference: first and none of the others
-                        memo[key] = vals[0] & ~np.logical_or.reduce(vals[1:])
-            return memo[key]
+            return inside[:, self.index[id(node)]] if isinstance(node, Leaf) else node_value[id(node)]
+
+        for node in self.postorder:  # children first: their values are known
+            vals = [value(c) for c in node.children]
+            if node.op == "union":
+                node_value[id(node)] = np.logical_or.reduce(vals)
+            elif node.op == "intersection":
+                node_value[id(node)] = np.logical_and.reduce(vals)
+            else:  # difference: first and none of the others
+                node_value[id(node)] = vals[0] & ~np.logical_or.reduce(vals[1:])
 
         active = np.zeros_like(inside)
-
-        def activate(node, ancestors_true):
-            if isinstance(node, Leaf):
-                i = self.index[id(node)]
-                active[:, i] = inside[:, i] & ancestors_true
-            else:
-                ok = ancestors_true & value(node)
-                for c in node.children:
-                    activate(c, ok)
-
         all_true = np.ones(len(inside), bool)
+        ancestors_true = {}  # id(node) -> every CSG node above it holds
         for it in self.items:
-            activate(it, all_true)
+            if isinstance(it, Leaf):
+                i = self.index[id(it)]
+                active[:, i] = inside[:, i]
+            else:
+                ancestors_true[id(it)] = all_true
+        for node in reversed(self.postorder):  # parents first: a node is active where it and its ancestors hold
+            ok = ancestors_true.pop(id(node)) & node_value[id(node)]
+            for c in node.children:
+                if isinstance(c, Leaf):
+                    i = self.index[id(c)]
+                    active[:, i] = inside[:, i] & ok
+                else:
+                    ancestors_true[id(c)] = ok
         item_value = np.stack([value(it) for it in self.items], axis=1) if self.items else np.zeros((len(inside), 0), bool)
         return active, item_value
+
+
+def group_starts(frags: RayFragments) -> np.ndarray:
+    """(F,) bool: the fragments that open a group.
+
+    A group is its first fragment and every later fragment of the ray within the group epsilon
+    of that first one, ``t - t_first <= group_epsilon(t_first)``: anchored at the first fragment
+    as in the GPU walks (``glsl/lib/fragment_record.glsl``), not chained from fragment to
+    fragment, so a group spans at most one epsilon (docs/rendering-model.md).
+    """
+    ray, t = frags.ray, frags.t
+    F = len(t)
+    new_group = np.ones(F, bool)
+    if F < 2:
+        return new_group
+    # Where no fragment lies within the epsilon of its predecessor, every fragment opens a group
+    # under either rule; only rays with such a pair need the walk along the ray.
+    joined = (ray[1:] == ray[:-1]) & (t[1:] - t[:-1] <= group_epsilon(t[:-1]))
+    rays = np.unique(ray[1:][joined])
+    if len(rays) == 0:
+        return new_group
+    counts = frags.counts[rays]
+    order = np.argsort(-counts, kind="stable")
+    rays, counts = rays[order], counts[order]
+    first = frags.offsets[rays]
+    anchor = t[first].copy()
+    for k in range(1, int(counts[0])):
+        m = int(np.searchsorted(-counts, -k, side="left"))  # the first m rays have a fragment k
+        f = first[:m] + k
+        opens = t[f] - anchor[:m] > group_epsilon(anchor[:m])
+        new_group[f] = opens
+        anchor[:m] = np.where(opens, t[f], anchor[:m])
+    return new_group
 
 
 def build_gaps(frags: RayFragments, n_leaves: int, tables: CSGTables) -> Gaps:
@@ -134,11 +172,7 @@ def build_gaps(frags: RayFragments, n_leaves: int, tables: CSGTables) -> Gaps:
     n_rays = frags.n_rays
     F = len(frags.t)
     ray, t = frags.ray, frags.t
-    # Consecutive fragments of one ray within the group epsilon of the previous one
-    # share a group (the epsilon is chained from fragment to fragment).
-    new_group = np.ones(F, bool)
-    if F > 1:
-        new_group[1:] = (ray[1:] != ray[:-1]) | (t[1:] - t[:-1] > group_epsilon(t[:-1]))
+    new_group = group_starts(frags)
     frag_group = np.cumsum(new_group) - 1
     G = int(new_group.sum())
     group_ray = ray[new_group]

@@ -47,7 +47,7 @@ class RayFragments:
     ray : (F,) int64
         Index of the ray (into the flattened ``origins``) each fragment lies on.
     t : (F,) float64, mm
-        Distance from the ray origin, ``t >= 0``.
+        Distance from the ray origin, ``t > GROUP_EPSILON_ABS`` (:func:`at_ray_origin`).
     leaf : (F,) int64
         Index of the leaf in ``scene.leaves()``.
     is_back : (F,) bool
@@ -241,7 +241,7 @@ def _mt_pairs(o, d, geo, tri):
     q = np.cross(s[k], e1[k])
     v = np.einsum("ij,ij->i", d[k], q) / det
     t = np.einsum("ij,ij->i", e2[k], q) / det
-    keep = (v >= lo_b) & (u + v <= hi_b) & (t >= 0.0)
+    keep = (v >= lo_b) & (u + v <= hi_b) & ~at_ray_origin(t)
     if not np.any(keep):
         return None
     return k[keep], t[keep], u[keep], v[keep], det[keep]
@@ -277,8 +277,19 @@ def _clusters(centroids, size):
 
 
 def group_epsilon(t) -> np.ndarray:
-    """Largest ``t`` difference (mm) at which two fragments still belong to one group."""
+    """Largest ``t`` difference (mm) from a group's first fragment at ``t`` at which a fragment still
+    belongs to the group (anchored at the first fragment, not chained; docs/rendering-model.md)."""
     return GROUP_EPSILON_ABS + GROUP_EPSILON_REL * np.abs(t)
+
+
+def at_ray_origin(t) -> np.ndarray:
+    """Hits within the group tolerance of the ray origin, ``t <= GROUP_EPSILON_ABS``: no fragments.
+
+    The eye (or the orthographic eye plane) lies on that boundary; the GPU's rasterizer sees such
+    a face edge-on and may or may not produce it, so both renderers drop it: it is neither
+    counted in the inside state nor drawn (docs/rendering-model.md, "Segments and the active set").
+    """
+    return np.asarray(t) <= group_epsilon(0.0)
 
 
 def _deduplicate(ray, leaf, is_back, t):
@@ -331,7 +342,8 @@ def ray_fragments(scene: Scene, origins, directions, geometry=None) -> RayFragme
     Returns
     -------
     RayFragments
-        Sorted by ``(ray, t, leaf, is_back)``; only hits with ``t >= 0``. Leaf indices
+        Sorted by ``(ray, t, leaf, is_back)``; only hits with ``t > GROUP_EPSILON_ABS``
+        (:func:`at_ray_origin`). Leaf indices
         refer to ``scene.leaves()``. Front (``is_back`` False) when the ray enters the
         leaf's region: direction . outward face normal < 0.
     """

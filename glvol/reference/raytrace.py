@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SceneError
+from ..render.checks import check_renderable
 from ..scene.camera import Camera
 from ..scene.scene import Scene
 from .csg import CSGTables, build_gaps
@@ -61,7 +62,7 @@ def render_reference(scene, camera, step_factor=1.0, early_termination=0.99, mod
     ------
     SceneError
         Wrong argument types, unknown mode, ``step_factor <= 0``, ``early_termination``
-        outside (0, 1].
+        outside (0, 1]; what no renderer can draw (:func:`glvol.render.checks.check_renderable`).
     """
     if not isinstance(camera, Camera):
         raise SceneError(f"render_reference: camera must be a Camera, got {type(camera).__name__}")
@@ -111,6 +112,7 @@ def trace_rays(scene, origins, directions, lights=(), step_factor=1.0, early_ter
         Premultiplied RGBA per ray (rays flattened in C order).
     """
     step_factor, early_termination = _check_args(scene, step_factor, early_termination, mode)
+    check_renderable(scene)  # what no renderer can draw, refused as the GPU renderers refuse it
     lights = list(lights)
     for light in lights:
         if light.kind == "headlight":

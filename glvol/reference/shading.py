@@ -72,6 +72,9 @@ class VolumeSampler:
         vol, tf = leaf.volume, leaf.transfer_function
         self.data = vol.data.astype(np.float64)
         self.lo, self.hi = vol.value_range
+        # value_range makes a constant volume's range min + 1, which rounds back to min beyond
+        # |min| = 2^53; w = 0 there whatever the span.
+        self.span = self.hi - self.lo if self.hi > self.lo else 1.0
         self.voxel_from_world = np.linalg.inv(leaf.world_from_voxel)
         self.tf = tf
         self.d0, self.d1 = tf.domain
@@ -80,14 +83,14 @@ class VolumeSampler:
     def values(self, p_voxel) -> np.ndarray:
         """Normalized value w at (K, 3) voxel coordinates: trilinear, clamp to edge."""
         v = map_coordinates(self.data, p_voxel.T, order=1, mode="nearest")
-        return (v - self.lo) / (self.hi - self.lo)
+        return (v - self.lo) / self.span
 
     def tf_coordinate(self, w) -> np.ndarray:
         """TF coordinate u in [0, 1] of normalized values w."""
         if self.tf.relative:
             u = (w - self.d0) / (self.d1 - self.d0)
         else:
-            u = (self.lo + w * (self.hi - self.lo) - self.d0) / (self.d1 - self.d0)
+            u = (self.lo + w * self.span - self.d0) / (self.d1 - self.d0)
         return np.clip(u, 0.0, 1.0)
 
     def tf_rgba(self, u) -> np.ndarray:

@@ -6,7 +6,13 @@ every side, so hardware trilinear filtering clamps at the volume edge and the
 inner loop needs no coordinate clamping. Slots are placed by a shelf packer
 (rows along x, rows stacked in y, layers in z) within the device's 3D texture
 size. Values are stored as ``w = (v - lo) / (hi - lo)`` quantized to 16 bits
-(uint8 data is exact; a 4096 HU range resolves 0.06 HU).
+(uint8 data is exact; a 4096 HU range resolves 0.06 HU), computed in float64: float32 data
+near +-3.4e38 would overflow ``v - lo`` in float32.
+
+The slot border only serves the hardware filter inside the box of whole voxels. A sample
+beyond it (a leaf whose boundary mesh reaches past its volume's box) is clamped to the
+slot's voxel centres in the ray kernel (``glsl/lib/segment.glsl``), so it reads the edge
+voxel as the rendering model's clamp-to-edge asks, whatever lies next to the slot.
 """
 from __future__ import annotations
 
@@ -18,8 +24,12 @@ import numpy as np
 from ..errors import DeviceLimitError
 from ..scene.transfer import TABLE_SIZE, TransferFunction
 from ..scene.volume import Volume
+from .memory import allocate
 
 BORDER = 1
+#: Bytes per voxel of the gradient atlas (RGB16F) and of the value atlas (R16).
+GRADIENT_TEXEL_BYTES = 6
+VALUE_TEXEL_BYTES = 2
 
 
 @dataclass
@@ -74,11 +84,60 @@ def pack_shelves(sizes, limit: int):
     return origins, extent
 
 
+#: Voxels normalized per float64 block: bounds the temporaries of a large volume to ~100 MB.
+NORMALIZE_BLOCK_VOXELS = 1 << 22
+
+
+def normalized_values(values, value_range) -> np.ndarray:
+    """``w = (v - lo) / (hi - lo)`` of ``values`` (any shape and real dtype), float64.
+
+    Computed in float64 (the difference of float32 values near +-3.4e38 overflows float32).
+    ``value_range`` is :attr:`Volume.value_range`, whose ``min + 1`` for a constant volume
+    rounds back to ``min`` beyond ``|min| = 2^53``: then w = 0.
+    """
+    lo, hi = value_range
+    span = hi - lo if hi > lo else 1.0
+    return (np.asarray(values, np.float64) - lo) / span
+
+
+def slot_texels_upload_order(volume: Volume) -> np.ndarray:
+    """The 16-bit texels of ``volume``'s atlas slot in upload order: (k, j, i) C-contiguous,
+    ``n + 2 BORDER`` per axis, the normalized value w quantized to 16 bits with the edge voxel
+    duplicated into the border. Normalized in blocks of slices, so a large volume needs no
+    float copy of itself."""
+    n = np.asarray(volume.shape)
+    b = BORDER
+    out = np.empty(tuple(n[::-1] + 2 * b), np.uint16)
+    slices = max(1, NORMALIZE_BLOCK_VOXELS // int(n[0] * n[1]))
+    for k0 in range(0, int(n[2]), slices):
+        w = normalized_values(volume.data[:, :, k0:k0 + slices], volume.value_range)
+        out[b + k0:b + k0 + w.shape[2], b:-b, b:-b] = np.round(np.clip(w, 0.0, 1.0) * 65535.0).astype(np.uint16).transpose(2, 1, 0)
+    for axis in range(3):  # the edge voxel into the border, axis by axis (corners included)
+        edge = [slice(None)] * 3
+        for side, source in ((slice(0, b), b), (slice(-b, None), -b - 1)):
+            edge[axis] = side
+            out[tuple(edge)] = np.take(out, [source], axis=axis)
+    return out
+
+
 def slot_texels(volume: Volume) -> np.ndarray:
-    """The 16-bit texels of ``volume``'s atlas slot: ``(n + 2 BORDER)`` per axis, indexed (i, j, k),
-    the normalized value w quantized to 16 bits with the edge voxel duplicated into the border."""
-    padded = np.pad(volume.normalized(), BORDER, mode="edge")
-    return np.round(np.clip(padded, 0.0, 1.0) * 65535.0).astype(np.uint16)
+    """The 16-bit texels of ``volume``'s atlas slot, indexed (i, j, k): a view of
+    :func:`slot_texels_upload_order`."""
+    return slot_texels_upload_order(volume).transpose(2, 1, 0)
+
+
+def downsample_factor(shape, max_size: int) -> int:
+    """The power of two by which a volume of ``shape`` is block-averaged to fit a slot of the
+    device's 3D texture size (1: it fits)."""
+    factor = 1
+    while max(shape) // factor + 2 * BORDER > max_size:
+        factor *= 2
+    return factor
+
+
+def stored_shape(shape, factor: int) -> tuple:
+    """Shape of a volume after :func:`downsample_volume` by ``factor``."""
+    return tuple(int(m) for m in np.maximum(np.asarray(shape) // factor, 1))
 
 
 @dataclass(eq=False)
@@ -96,9 +155,7 @@ class VolumeAtlas:
         log = []
         stored = []
         for v in unique:
-            factor = 1
-            while max(v.shape) // factor + 2 * BORDER > max_size:
-                factor *= 2
+            factor = downsample_factor(v.shape, max_size)
             if factor > 1:
                 msg = (f"volume {v.name!r} {v.shape} exceeds the device 3D texture size {max_size}: "
                        f"downsampled by {factor}")
@@ -115,21 +172,21 @@ class VolumeAtlas:
         sizes = [np.asarray(s.shape) + 2 * BORDER for _, s, _ in stored]
         origins, extent = pack_shelves(sizes, max_size)
         size = tuple(int(e) for e in extent)
-        tex = ctx.texture3d(size, 1, dtype="nu2")
+        tex = allocate(ctx, f"the volume atlas ({'x'.join(map(str, size))} 16-bit texels)", int(np.prod(size)) * VALUE_TEXEL_BYTES,
+                       lambda: ctx.texture3d(size, 1, dtype="nu2"))
         tex.filter = (0x2601, 0x2601)  # GL_LINEAR: hardware trilinear interpolation
         tex.repeat_x = tex.repeat_y = tex.repeat_z = False
         slots = {}
         for (orig, vol, factor), origin in zip(stored, origins):
-            texels = slot_texels(vol)
             # Texture x runs along voxel index i: upload in (k, j, i) C order.
-            tex.write(np.ascontiguousarray(texels.transpose(2, 1, 0)).tobytes(),
-                      viewport=(int(origin[0]), int(origin[1]), int(origin[2]), *texels.shape))
+            texels = slot_texels_upload_order(vol)
+            tex.write(texels, viewport=(int(origin[0]), int(origin[1]), int(origin[2]), *texels.shape[::-1]))
             slots[id(orig)] = AtlasSlot(tuple(int(o) for o in origin), vol, factor)
         return cls(tex, size, slots, log)
 
     @property
     def nbytes(self) -> int:
-        return int(np.prod(self.size)) * 2
+        return int(np.prod(self.size)) * VALUE_TEXEL_BYTES
 
     def atlas_from_voxel(self, volume: Volume) -> np.ndarray:
         """Voxel index of the stored volume -> normalized atlas texture coordinate."""
@@ -161,11 +218,6 @@ class TransferTable:
 
     def release(self):
         self.texture.release()
-
-
-#: Bytes per voxel of the gradient atlas (RGB16F) and of the value atlas (R16).
-GRADIENT_TEXEL_BYTES = 6
-VALUE_TEXEL_BYTES = 2
 
 
 def central_gradient(w: np.ndarray) -> np.ndarray:
@@ -211,7 +263,8 @@ class GradientAtlas:
 
     @classmethod
     def build(cls, ctx, atlas: VolumeAtlas) -> "GradientAtlas":
-        tex = ctx.texture3d(atlas.size, 3, dtype="f2")
+        tex = allocate(ctx, f"the gradient atlas ({'x'.join(map(str, atlas.size))} RGB16F texels)",
+                       int(np.prod(atlas.size)) * GRADIENT_TEXEL_BYTES, lambda: ctx.texture3d(atlas.size, 3, dtype="f2"))
         tex.filter = (0x2601, 0x2601)  # GL_LINEAR
         tex.repeat_x = tex.repeat_y = tex.repeat_z = False
         for slot in atlas.slots.values():

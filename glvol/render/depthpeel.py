@@ -22,6 +22,11 @@ Pass order per frame:
       record, so coincident faces (A - A, A u A) are crossed together; the nearest fragment
       behind the group becomes the next front (atomicMin). A samples-passed query counts the
       fragments behind the groups.
+
+      A group record holds ``group_capacity`` fragments (8 at first). A group with more is
+      counted in full but not stored, the frame is finished, then repeated with records of the
+      largest group's size (at most ``MAX_GROUP_REGROWS`` times), so no group is ever split or
+      cut short: coincident faces have no count limit, as in the fragment-list walk.
    b. :class:`PeelLayerPass` (``glsl/depthpeel/layer.comp``): per pixel, the segment from the
       previous layer to this front (``lib/segment.glsl``), then the group crossing with its
       CSG evaluation and surfaces (``lib/segment_walk.glsl``), the same GLSL as the
@@ -41,19 +46,22 @@ Ray state (colour, transmittance, inside counters, previous t) lives in storage 
 per-pixel records that the layer kernel updates in place (``glsl/depthpeel/peel_state.glsl``):
 there are no texture copies to ping-pong.
 
-Layer cap: a pixel with more layers than ``RenderOptions.max_layers`` is *flagged*, not
-raised: ``stats["capped_pixels"]`` counts the pixels that still had fragments behind the last
-layer, ``stats["layer_cap_reached"]`` is True and a line is added to ``log``, like the
-fragment-list renderer's K overflow. Their image is the front part of the ray; the missing
-part can add at most ``1 - alpha`` (the transmittance left).
+Layer cap: a pixel with more layers than ``RenderOptions.max_layers`` is truncated, and the
+frame says so like the fragment-list renderer's K overflow: ``RenderResult.truncated_pixels``
+and ``stats["capped_pixels"]`` count the pixels that still had fragments behind the last layer,
+``stats["layer_cap_reached"]`` is True, and the render warns (:class:`~glvol.errors.TruncatedImageWarning`)
+or, with ``RenderOptions.truncation = "error"``, raises :class:`~glvol.errors.TruncatedImageError`.
+Their image is the front part of the ray; the missing part can add at most ``1 - alpha`` (the
+transmittance left).
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 
-from ..errors import DeviceLimitError
+from ..errors import DeviceLimitError, FragmentOverflowError
 from ..gl import layout
 from ..gl.context import GLContext
 from ..scene.camera import Camera
@@ -62,14 +70,23 @@ from ..gl.uniforms import set_uniforms
 from .gpu_scene import GpuScene
 from .options import RenderOptions
 from .records import light_records, specialization
-from .scene_renderer import RenderResult, SceneRenderer, bind_scene_resources, rasterize_leaves, segment_uniforms
+from .scene_renderer import (RenderResult, SceneRenderer, bind_scene_resources, rasterize_leaves, report_truncation,
+                             segment_uniforms)
 
 #: Specialization keys of the fragment-list kernel that peeling does not use (no K cap).
 FRAGMENT_LIST_ONLY = ("MAX_FRAGMENTS", "EXACT_FRAGMENTS")
-#: PeelDepth: front, next; PeelGroup: count, then t, meta, normal per group slot (32-bit words).
+#: PeelDepth: front, next (32-bit words).
 PEEL_DEPTH_BYTES = 8
-PEEL_GROUP_BYTES = 4 * (1 + 3 * layout.CONSTANTS["MAX_GROUP"])
-PEEL_STAT_WORDS = 5
+PEEL_STAT_WORDS = 6
+#: Fragments a pixel's group record holds in the first frame (PEEL_GROUP_CAPACITY); grown on demand.
+INITIAL_GROUP_CAPACITY = 8
+#: Frames repeated with larger group records before a frame whose groups still outgrow them raises.
+MAX_GROUP_REGROWS = 4
+
+
+def peel_group_bytes(capacity: int) -> int:
+    """PeelGroup: count, then t, meta, normal per group slot (32-bit words)."""
+    return 4 * (1 + 3 * capacity)
 
 
 def peel_ray_bytes(num_leaves: int) -> int:
@@ -81,15 +98,16 @@ class PeelBuffers:
     """Per-viewport state of the peeling passes (``glsl/depthpeel/peel_state.glsl``): ray,
     depth and group records, the output image and the stats counters."""
 
-    def __init__(self, glctx: GLContext, width: int, height: int, num_leaves: int):
+    def __init__(self, glctx: GLContext, width: int, height: int, num_leaves: int, group_capacity: int):
         ctx = glctx.ctx
-        self.width, self.height, self.num_leaves = width, height, num_leaves
+        self.width, self.height, self.num_leaves, self.group_capacity = width, height, num_leaves, group_capacity
         pixels = width * height
-        sizes = {"PeelRays": pixels * peel_ray_bytes(num_leaves), "PeelGroups": pixels * PEEL_GROUP_BYTES}
+        sizes = {"PeelRays": pixels * peel_ray_bytes(num_leaves), "PeelGroups": pixels * peel_group_bytes(group_capacity)}
         for name, size in sizes.items():
             if size > glctx.max_ssbo_size:
-                raise DeviceLimitError(f"depth peeling at {width}x{height} needs {size / 2**20:.1f} MiB for {name}, above "
-                                       f"the device's storage-block limit of {glctx.max_ssbo_size / 2**20:.0f} MiB; "
+                raise DeviceLimitError(f"depth peeling at {width}x{height} needs {size / 2**20:.1f} MiB for {name}"
+                                       f"{f' ({group_capacity} coincident fragments per group)' if name == 'PeelGroups' else ''}, "
+                                       f"above the device's storage-block limit of {glctx.max_ssbo_size / 2**20:.0f} MiB; "
                                        "lower the resolution")
         self.rays = ctx.buffer(reserve=sizes["PeelRays"])
         self.depths = ctx.buffer(reserve=pixels * PEEL_DEPTH_BYTES)
@@ -98,8 +116,8 @@ class PeelBuffers:
         self.output = ctx.texture((width, height), 4, dtype="f4")
         self.fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer((width, height), 1, dtype="f1")])
 
-    def fits(self, width: int, height: int, num_leaves: int) -> bool:
-        return (self.width, self.height, self.num_leaves) == (width, height, num_leaves)
+    def fits(self, width: int, height: int, num_leaves: int, group_capacity: int) -> bool:
+        return (self.width, self.height, self.num_leaves, self.group_capacity) == (width, height, num_leaves, group_capacity)
 
     def reset(self) -> None:
         """Every pixel back to the state before the count pass: no layer crossed, counters 0, no depth."""
@@ -120,9 +138,9 @@ class PeelBuffers:
         return self.rays.size + self.depths.size + self.groups.size + self.width * self.height * 16
 
     def read_stats(self) -> dict:
-        samples, group_overflow, capped, deepest, crossed = (int(v) for v in np.frombuffer(self.stats.read(), np.uint32))
+        samples, group_overflow, capped, deepest, crossed, largest = (int(v) for v in np.frombuffer(self.stats.read(), np.uint32))
         return {"samples": samples, "group_overflow_pixels": group_overflow, "capped_pixels": capped,
-                "layers": deepest, "fragments_crossed": crossed}
+                "layers": deepest, "fragments_crossed": crossed, "largest_group": largest}
 
     def read_image(self) -> np.ndarray:
         """(H, W, 4) float32 premultiplied RGBA, row 0 = top."""
@@ -143,13 +161,14 @@ class _GeometryPass:
         self.glctx = glctx
         self._query = glctx.ctx.query(samples=True)
 
-    def program(self, gpu: GpuScene, camera: Camera):
-        defines = {"NUM_LEAVES": len(gpu.order), "ORTHOGRAPHIC": camera.projection == "orthographic"}
+    def program(self, gpu: GpuScene, camera: Camera, group_capacity: int):
+        defines = {"NUM_LEAVES": len(gpu.order), "ORTHOGRAPHIC": camera.projection == "orthographic",
+                   "PEEL_GROUP_CAPACITY": int(group_capacity)}
         return self.glctx.programs.graphics("fraglist/build.vert", self.FRAGMENT, None, defines)
 
     def run(self, gpu: GpuScene, camera: Camera, buffers: PeelBuffers) -> int:
         """Draw all leaves; returns the fragments that survived the fragment stage."""
-        program, _ = self.program(gpu, camera)
+        program, _ = self.program(gpu, camera, buffers.group_capacity)
         buffers.bind()
         with self._query:
             rasterize_leaves(self.glctx, program, gpu, camera, buffers.fbo, {"viewportWidth": camera.width})
@@ -178,16 +197,16 @@ class PeelLayerPass:
         self.glctx = glctx
 
     @staticmethod
-    def defines(gpu: GpuScene, camera: Camera, options: RenderOptions) -> dict:
+    def defines(gpu: GpuScene, camera: Camera, options: RenderOptions, group_capacity: int) -> dict:
         d = specialization(gpu.scene, gpu.order, gpu.csg, camera, options)
-        return {k: v for k, v in d.items() if k not in FRAGMENT_LIST_ONLY}
+        return {**{k: v for k, v in d.items() if k not in FRAGMENT_LIST_ONLY}, "PEEL_GROUP_CAPACITY": int(group_capacity)}
 
-    def program(self, gpu: GpuScene, camera: Camera, options: RenderOptions):
-        return self.glctx.programs.compute(self.ENTRY, self.defines(gpu, camera, options))
+    def program(self, gpu: GpuScene, camera: Camera, options: RenderOptions, group_capacity: int):
+        return self.glctx.programs.compute(self.ENTRY, self.defines(gpu, camera, options, group_capacity))
 
     def run(self, gpu: GpuScene, camera: Camera, options: RenderOptions, buffers: PeelBuffers, lights,
             first: bool, last: bool) -> None:
-        program, _ = self.program(gpu, camera, options)
+        program, _ = self.program(gpu, camera, options, buffers.group_capacity)
         buffers.bind()
         bind_scene_resources(gpu, lights, buffers.output)
         set_uniforms(program, {
@@ -227,9 +246,14 @@ class DepthPeelingRenderer(SceneRenderer):
     fragments_crossed      fragments crossed by the layer kernel over all layers
     capped_pixels          pixels with fragments left behind layer ``max_layers``
     layer_cap_reached      ``capped_pixels > 0`` (the image misses their far part)
-    group_overflow_pixels  pixel-layers with more than MAX_GROUP coincident fragments
+    group_overflow_pixels  pixel-layers of the last frame repeat whose group outgrew its record (0)
+    largest_group          most coincident fragments crossed as one group
+    group_capacity         fragments a group record held in the frame returned
+    group_regrows          frames repeated with larger group records
     samples                volume sample steps
     =====================  ==========================================================
+
+    ``RenderResult.truncated_pixels`` is ``capped_pixels`` (see the module docstring, "Layer cap").
 
     The pass order and the design choices are in the module docstring.
     """
@@ -240,18 +264,40 @@ class DepthPeelingRenderer(SceneRenderer):
         self.peel_pass = PeelPass(self.glctx)
         self.layer_pass = PeelLayerPass(self.glctx)
         self._buffers = None
+        self.group_capacity = INITIAL_GROUP_CAPACITY
 
     def _buffers_for(self, camera: Camera) -> PeelBuffers:
         n = len(self.gpu.order)
-        if self._buffers is None or not self._buffers.fits(camera.width, camera.height, n):
+        if self._buffers is None or not self._buffers.fits(camera.width, camera.height, n, self.group_capacity):
             if self._buffers is not None:
                 self._buffers.release()
-            self._buffers = PeelBuffers(self.glctx, camera.width, camera.height, n)
+            self._buffers = PeelBuffers(self.glctx, camera.width, camera.height, n, self.group_capacity)
         return self._buffers
 
     def render(self, camera: Camera) -> RenderResult:
-        """Render a frame: the count pass, then peel pass + layer kernel per layer."""
+        """Render a frame: the count pass, then peel pass + layer kernel per layer; the frame is
+        repeated with larger group records while one of its groups outgrew them."""
         self.glctx.make_current()
+        regrow_log = []
+        for regrows in range(MAX_GROUP_REGROWS + 1):
+            result = self._frame(camera)
+            largest = result.stats["largest_group"]
+            if result.stats["group_overflow_pixels"] == 0:
+                result.stats["group_regrows"] = regrows
+                result.log += regrow_log
+                report_truncation(result, self.options)
+                return result
+            # A power of two: few distinct PEEL_GROUP_CAPACITY programs get compiled.
+            grown = 1 << math.ceil(math.log2(largest))
+            regrow_log.append(f"{result.stats['group_overflow_pixels']} pixel layers had more than {self.group_capacity} "
+                              f"coincident fragments (largest group {largest}); group records grown to {grown}, "
+                              "frame repeated")
+            self.group_capacity = grown
+        raise FragmentOverflowError(f"depth peeling: groups of coincident fragments still outgrew their records after "
+                                    f"{MAX_GROUP_REGROWS} repeats (largest {largest}); the scene has too many coincident faces")
+
+    def _frame(self, camera: Camera) -> RenderResult:
+        """One frame with the current group records (the caller repeats it when a group outgrew them)."""
         ctx = self.glctx.ctx
         options = self.options
         t0 = time.perf_counter()
@@ -281,19 +327,13 @@ class DepthPeelingRenderer(SceneRenderer):
             pass_stats = buffers.read_stats()
         else:  # nothing in view
             image = np.zeros((camera.height, camera.width, 4), np.float32)
-            pass_stats = {"samples": 0, "group_overflow_pixels": 0, "capped_pixels": 0, "layers": 0, "fragments_crossed": 0}
+            pass_stats = {"samples": 0, "group_overflow_pixels": 0, "capped_pixels": 0, "layers": 0, "fragments_crossed": 0,
+                          "largest_group": 0}
         total = time.perf_counter() - t0
-        log = list(self.gpu.log)
-        if pass_stats["capped_pixels"]:
-            log.append(f"layer cap reached: {pass_stats['capped_pixels']} pixels still had fragments behind layer "
-                       f"{options.max_layers} (RenderOptions.max_layers); their far part is missing from the image")
-        if pass_stats["group_overflow_pixels"]:
-            log.append(f"{pass_stats['group_overflow_pixels']} pixel layers had more than "
-                       f"MAX_GROUP={layout.CONSTANTS['MAX_GROUP']} coincident fragments; the extra ones were not "
-                       "crossed, so the inside state behind them may be wrong")
         stats = {
             "fragments": fragments,
             **pass_stats,
+            "group_capacity": buffers.group_capacity,
             "peel_passes": peel_passes,
             "geometry_passes": peel_passes + 1,
             "layer_cap_reached": pass_stats["capped_pixels"] > 0,
@@ -304,12 +344,17 @@ class DepthPeelingRenderer(SceneRenderer):
         }
         timings = {"count": t_count * 1e3, "peel": t_peel * 1e3, "layers": t_layers * 1e3, "total": total * 1e3,
                    "scene_build": self.gpu.build_seconds * 1e3}
-        return RenderResult(image, stats, timings, log)
+        truncation = None
+        if pass_stats["capped_pixels"]:
+            truncation = (f"layer cap reached: {pass_stats['capped_pixels']} of {camera.width * camera.height} pixels still "
+                          f"had fragments behind layer {options.max_layers} (RenderOptions.max_layers); their far part "
+                          "is missing from the image (raise max_layers, or truncation='error' to refuse such frames)")
+        return RenderResult(image, stats, timings, list(self.gpu.log), pass_stats["capped_pixels"], truncation)
 
     def shader_source(self, camera: Camera) -> str:
         """The final GLSL of the layer kernel for this scene and camera."""
         self.glctx.make_current()
-        return self.layer_pass.program(self.gpu, camera, self.options)[1].text
+        return self.layer_pass.program(self.gpu, camera, self.options, self.group_capacity)[1].text
 
     def release(self):
         self.glctx.make_current()

@@ -26,6 +26,8 @@ import numpy as np
 
 from ..gl import layout
 from ..gl.uniforms import mat4_uniform, set_uniforms
+from .atlas import normalized_values
+from .memory import allocate
 
 DEFAULT_BRICK_SIZE = 8
 
@@ -75,10 +77,27 @@ def _reduce_bricks(a: np.ndarray, axis: int, brick_size: int, op) -> np.ndarray:
 def volume_brick_ranges(volume, brick_size: int) -> np.ndarray:
     """:func:`brick_ranges` of ``volume``'s normalized values w, reduced on the raw data first:
     w is a monotone per-voxel map, so normalizing the (small) ranges gives the same numbers
-    without a float copy of the whole volume."""
-    lo, hi = volume.value_range
-    ranges = brick_ranges(volume.data, brick_size).astype(np.float32)
-    return ((ranges - np.float32(lo)) / np.float32(hi - lo)).astype(np.float32)
+    without a float copy of the whole volume (normalized in float64 as the atlas is)."""
+    return normalized_values(brick_ranges(volume.data, brick_size), volume.value_range).astype(np.float32)
+
+
+#: Bytes of one generated boundary quad: 4 vertices of position and normal (6 floats).
+QUAD_BYTES = 4 * 6 * 4
+
+
+def brick_grid(shape, brick_size: int) -> np.ndarray:
+    """(nbx, nby, nbz): bricks per axis of a volume of ``shape``."""
+    return -(-np.asarray(shape, np.int64) // int(brick_size))
+
+
+def boundary_buffer_bytes(shape, brick_size: int) -> dict:
+    """The storage buffers :meth:`EmptySpacePass.run` makes for a volume of ``shape`` (bytes by
+    name): the brick ranges and flags, and the boundary vertices, room for 3 quads per cell of
+    the brick grid (kept as the leaf's boundary)."""
+    count = brick_grid(shape, brick_size)
+    bricks = int(np.prod(count))
+    cells = int(np.prod(count + 1))
+    return {"brick ranges": bricks * 8, "brick flags": bricks * 4, "boundary vertices": max(1, 3 * cells) * QUAD_BYTES}
 
 
 def nonzero_prefix(table_row: np.ndarray) -> np.ndarray:
@@ -124,12 +143,14 @@ class EmptySpacePass:
         group = layout.WORK_GROUPS["BRICK_GROUP_SIZE"]
         count = np.asarray(ranges.shape[2::-1], np.int64)  # (nbx, nby, nbz)
         bricks = int(np.prod(count))
+        sizes = boundary_buffer_bytes(volume.shape, self.brick_size)
         range_buffer = ctx.buffer(np.ascontiguousarray(ranges, np.float32).tobytes())
         prefix = ctx.buffer(nonzero_prefix(table_row).tobytes())
-        full = ctx.buffer(reserve=bricks * 4)
+        full = ctx.buffer(reserve=sizes["brick flags"])
         cells = int(np.prod(count + 1))
         max_quads = 3 * cells
-        vertices = ctx.buffer(reserve=max(1, max_quads) * 4 * 6 * 4)
+        vertices = allocate(ctx, f"the empty-space boundary of volume {volume.name!r}", sizes["boundary vertices"],
+                            lambda: ctx.buffer(reserve=sizes["boundary vertices"]))
         counter = ctx.buffer(reserve=4)
         counter.clear()
         try:

@@ -29,7 +29,8 @@ from ..scene.scene import Scene
 from .gpu_scene import GpuScene
 from .options import RenderOptions
 from .records import light_records, specialization
-from .scene_renderer import RenderResult, SceneRenderer, bind_scene_resources, rasterize_leaves, segment_uniforms
+from .scene_renderer import (RenderResult, SceneRenderer, bind_scene_resources, rasterize_leaves, report_truncation,
+                             segment_uniforms)
 
 FRAGMENT_NODE_BYTES = 16
 MAX_REBUILDS = 4
@@ -127,10 +128,16 @@ class FragmentListBuildPass:
             self._nodes = ctx.buffer(reserve=capacity * FRAGMENT_NODE_BYTES)
             self._capacity = capacity
 
+    @staticmethod
+    def first_capacity(options: RenderOptions, max_ssbo_size: int) -> int:
+        """Nodes of the first frame's pool: the initial capacity within the memory cap."""
+        cap_bytes = min(options.fragment_memory_cap, max_ssbo_size)
+        return min(options.initial_fragment_capacity, cap_bytes // FRAGMENT_NODE_BYTES)
+
     def run(self, gpu: GpuScene, camera: Camera, options: RenderOptions) -> FragmentLists:
         ctx = self.glctx.ctx
         cap_bytes = min(options.fragment_memory_cap, self.glctx.max_ssbo_size)
-        capacity = max(self._capacity, min(options.initial_fragment_capacity, cap_bytes // FRAGMENT_NODE_BYTES))
+        capacity = max(self._capacity, self.first_capacity(options, self.glctx.max_ssbo_size))
         ortho = {"ORTHOGRAPHIC": camera.projection == "orthographic"}
         program, _ = self.glctx.programs.graphics(self.VERTEX, self.FRAGMENT, None, ortho)
         for attempt in range(MAX_REBUILDS + 1):
@@ -256,6 +263,11 @@ class FragmentListRenderer(SceneRenderer):
         self.build_pass = FragmentListBuildPass(self.glctx)
         self.raycast_pass = RaycastPass(self.glctx)
 
+    def frame_memory(self) -> dict:
+        """The fragment pool of the first frame (it grows on overflow, within fragment_memory_cap)."""
+        nodes = FragmentListBuildPass.first_capacity(self.options, self.glctx.max_ssbo_size)
+        return {"fragment pool (first frame)": nodes * FRAGMENT_NODE_BYTES}
+
     def build_fragments(self, camera: Camera) -> FragmentLists:
         self.glctx.make_current()
         return self.build_pass.run(self.gpu, camera, self.options)
@@ -272,9 +284,13 @@ class FragmentListRenderer(SceneRenderer):
         t2 = time.perf_counter()
         log = list(self.gpu.log) + self.build_pass.log
         self.build_pass.log = []
+        truncation = None
         if out.overflow_pixels:
-            log.append(f"{out.overflow_pixels} pixels had more than K={self.options.max_fragments} fragments; "
-                       "their farthest fragments were dropped")
+            traced = camera.width * camera.height if pixels is None else len(pixels)
+            truncation = (f"{out.overflow_pixels} of {traced} pixels had more than K={self.options.max_fragments} "
+                          f"fragments (the deepest {out.max_depth}); their farthest fragments were dropped, so each "
+                          "misses at most its remaining transmittance (raise max_fragments up to 256, or "
+                          "exact_fragments=True; truncation='error' refuses such frames)")
         stats = {
             "fragments": lists.fragments,
             "fragment_capacity": lists.capacity,
@@ -288,7 +304,9 @@ class FragmentListRenderer(SceneRenderer):
         }
         timings = {"fragments": (t1 - t0) * 1e3, "raycast": (t2 - t1) * 1e3, "total": (t2 - t0) * 1e3,
                    "scene_build": self.gpu.build_seconds * 1e3}
-        return RenderResult(out.image, stats, timings, log)
+        result = RenderResult(out.image, stats, timings, log, out.overflow_pixels, truncation)
+        report_truncation(result, self.options)
+        return result
 
     def shader_source(self, camera: Camera) -> str:
         """The final GLSL of the ray kernel for this scene and camera."""

@@ -10,13 +10,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import SceneError
+from ..errors import DeviceLimitError, SceneError
+from ..gl.layout import CSG_NODE, LEAF_RECORD
 from ..scene.scene import Scene
 from ..scene.transfer import TABLE_SIZE
-from .atlas import GradientAtlas, TransferTable, VolumeAtlas
-from .empty_space import EmptySpacePass, volume_brick_ranges
+from .atlas import (BORDER, GRADIENT_TEXEL_BYTES, VALUE_TEXEL_BYTES, GradientAtlas, TransferTable, VolumeAtlas,
+                    downsample_factor, pack_shelves, stored_shape)
+from .checks import check_gpu_representable, check_renderable
+from .empty_space import EmptySpacePass, boundary_buffer_bytes, volume_brick_ranges
+from .memory import MemoryEstimate
 from .options import RenderOptions
 from .records import csg_layout, csg_records, gpu_leaf_order, leaf_records, lighting_effects, tf_coordinate_map
+
+#: Bytes per transfer-function table entry (RGBA32F) and per mesh vertex (position, normal) and face.
+TF_ENTRY_BYTES = 16
+MESH_VERTEX_BYTES = 24
+MESH_FACE_BYTES = 12
 
 
 @dataclass(eq=False)
@@ -46,7 +55,10 @@ class GpuScene:
     gradient_atlas: GradientAtlas = None  # options.gradients == "precomputed" and the kernel shades with gradients
 
     @classmethod
-    def build(cls, glctx, scene: Scene, options: RenderOptions) -> "GpuScene":
+    def build(cls, glctx, scene: Scene, options: RenderOptions, frame_memory: dict = None) -> "GpuScene":
+        """Check the scene (:func:`~glvol.render.checks.check_renderable`) and its memory estimate
+        (:meth:`estimate_memory` plus the renderer's ``frame_memory``, name -> bytes of its
+        storage buffers) against the device, then upload it."""
         start = time.perf_counter()
         if not scene.items:
             raise SceneError(f"scene {scene.name!r} has nothing to render")
@@ -55,26 +67,83 @@ class GpuScene:
             raise SceneError(f"scene has {len(order)} leaves; at most 65535 fit the fragment record")
         if options.mode == "mip" and not any(l.is_volume for l in order):
             raise SceneError("MIP mode needs at least one volume leaf")
+        check_renderable(scene)
+        check_gpu_representable(order)
+        estimate = cls.estimate_memory(scene, options, glctx.max_3d_texture_size, frame_memory)
+        estimate.check(scene.name, glctx.memory_bytes, glctx.memory_source, glctx.max_ssbo_size)
         ctx = glctx.ctx
-        atlas = VolumeAtlas.build(ctx, [l.volume for l in order if l.is_volume], glctx.max_3d_texture_size, options.exact_volumes)
-        tf_table = TransferTable.build(ctx, [l.transfer_function for l in order if l.is_volume])
-        index = {id(l): i for i, l in enumerate(order)}
-        csg = csg_layout(scene, index)
-        leaf_buffer = ctx.buffer(leaf_records(order, atlas, tf_table, csg))
-        csg_buffer = ctx.buffer(csg_records(csg))
-        meshes = {}
-        for leaf in order:
-            m = leaf.boundary
-            if id(m) not in meshes:
-                data = np.hstack([m.vertices, m.vertex_normals()]).astype(np.float32)
-                meshes[id(m)] = MeshBuffers(ctx.buffer(data.tobytes()), ctx.buffer(m.faces.astype(np.uint32).tobytes()), m.triangle_count)
-        log = list(atlas.log)
-        skip = empty_space_boundaries(glctx, order, atlas, options, log)
-        gradients = None
-        if options.gradients == "precomputed" and lighting_effects(scene, order, options)["HAS_GRADIENTS"] and atlas.slots:
-            gradients = GradientAtlas.build(ctx, atlas)
+        made = []  # released again when an allocation fails part way
+        try:
+            atlas = VolumeAtlas.build(ctx, [l.volume for l in order if l.is_volume], glctx.max_3d_texture_size,
+                                      options.exact_volumes)
+            made.append(atlas)
+            tf_table = TransferTable.build(ctx, [l.transfer_function for l in order if l.is_volume])
+            made.append(tf_table)
+            index = {id(l): i for i, l in enumerate(order)}
+            csg = csg_layout(scene, index)
+            leaf_buffer = ctx.buffer(leaf_records(order, atlas, tf_table, csg))
+            csg_buffer = ctx.buffer(csg_records(csg))
+            made += [leaf_buffer, csg_buffer]
+            meshes = {}
+            for leaf in order:
+                m = leaf.boundary
+                if id(m) not in meshes:
+                    data = np.hstack([m.vertices, m.vertex_normals()]).astype(np.float32)
+                    meshes[id(m)] = MeshBuffers(ctx.buffer(data.tobytes()), ctx.buffer(m.faces.astype(np.uint32).tobytes()),
+                                                m.triangle_count)
+                    made += [meshes[id(m)].vbo, meshes[id(m)].ibo]
+            log = list(atlas.log)
+            skip = empty_space_boundaries(glctx, order, atlas, options, log)
+            made += [b for boundary in skip.values() for b in (boundary.vbo, boundary.ibo)]
+            gradients = None
+            if options.gradients == "precomputed" and lighting_effects(scene, order, options)["HAS_GRADIENTS"] and atlas.slots:
+                gradients = GradientAtlas.build(ctx, atlas)
+        except DeviceLimitError as exc:
+            for obj in made:
+                obj.release()
+            raise DeviceLimitError(f"{exc} (scene {scene.name!r}: {estimate.against(glctx.memory_bytes, glctx.memory_source)})") from None
         return cls(scene, order, atlas, tf_table, leaf_buffer, csg_buffer, csg, meshes, log, time.perf_counter() - start,
                    skip, gradients)
+
+    @staticmethod
+    def estimate_memory(scene: Scene, options: RenderOptions, max_3d_texture_size: int,
+                        frame_memory: dict = None) -> MemoryEstimate:
+        """The GPU memory :meth:`build` will allocate for ``scene``, without allocating it.
+
+        Parts: the volume atlas (the slots as packed for ``max_3d_texture_size``, downsampled
+        volumes at their stored size), the gradient atlas (``gradients="precomputed"`` with
+        shading), the TF table, the meshes, the leaf and CSG records, the empty-space brick
+        tables and boundary buffers, and ``frame_memory`` (the renderer's storage buffers of the
+        first frame, e.g. the fragment pool). They agree with :meth:`memory_bytes` of the built
+        scene (tests/test_atlas.py).
+        """
+        order = gpu_leaf_order(scene)
+        volumes = list({id(l.volume): l.volume for l in order if l.is_volume}.values())
+        shapes = {id(v): stored_shape(v.shape, downsample_factor(v.shape, max_3d_texture_size)) for v in volumes}
+        atlas_texels = 1
+        if volumes:
+            _, extent = pack_shelves([np.asarray(shapes[id(v)]) + 2 * BORDER for v in volumes], max_3d_texture_size)
+            atlas_texels = int(np.prod(extent))
+        gradients = (options.gradients == "precomputed" and bool(volumes)
+                     and lighting_effects(scene, order, options)["HAS_GRADIENTS"])
+        tf_rows = max(1, len({id(l.transfer_function) for l in order if l.is_volume}))
+        meshes = {id(l.boundary): l.boundary for l in order}.values()
+        storage = {"leaf records": len(order) * LEAF_RECORD.itemsize}
+        if options.empty_space_skipping and options.mode == "composite":
+            for leaf in order:
+                if leaf.is_volume and leaf.boundary_is_volume_box:
+                    for name, size in boundary_buffer_bytes(shapes[id(leaf.volume)], options.brick_size).items():
+                        storage[f"{name} of {leaf.name!r}"] = size
+        storage.update(frame_memory or {})
+        parts = {
+            "volume atlas": atlas_texels * VALUE_TEXEL_BYTES,
+            "gradient atlas": atlas_texels * GRADIENT_TEXEL_BYTES if gradients else 0,
+            "transfer-function table": tf_rows * TABLE_SIZE * TF_ENTRY_BYTES,
+            "meshes": sum(len(m.vertices) * MESH_VERTEX_BYTES + m.triangle_count * MESH_FACE_BYTES for m in meshes),
+            "CSG records": 4 * (len(scene.leaves()) + 1) + CSG_NODE.itemsize * len(scene.leaves()),
+            **storage,
+        }
+        return MemoryEstimate(parts, storage)
 
     def boundary_buffers(self, index: int):
         """Buffers to rasterize for GPU leaf ``index``: its mesh, or its empty-space boundary."""

@@ -16,12 +16,15 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from ..errors import SceneError
+from ..scene.checks import shown as shown_value
 
 MODES = ("composite", "mip")
 #: Lighting models of volume samples (thesis 3.4; docs/rendering-model.md, "Lighting models").
 LIGHTING_MODELS = ("phong", "l1", "l2")
 #: Where gradients of shaded / scattering volume samples come from (docs/rendering-model.md, "Phong").
 GRADIENT_SOURCES = ("central", "precomputed")
+#: What a frame that drops fragments does (beyond K, behind the depth-peeling layer cap).
+TRUNCATION_POLICIES = ("warn", "error")
 
 # The value types an option may have, by the annotation of its field, and how messages name them.
 _KINDS = {"bool": bool, "int": int, "float": float, "str": str}
@@ -104,7 +107,7 @@ class OptionSpec:
             return
         label = f"{self.name} ({self.symbol})" if self.symbol else self.name
         if not self._is_of_kind(value):
-            raise SceneError(f"{label} must be {_KIND_NAMES[self.kind]}, got {value!r} ({type(value).__name__})")
+            raise SceneError(f"{label} must be {_KIND_NAMES[self.kind]}, got {shown_value(value)}")
         if not self._is_in_range(value):
             shown = repr(value) if isinstance(value, str) else value
             raise SceneError(f"{label} must {self.requirement()}, got {shown}")
@@ -178,6 +181,10 @@ class RenderOptions:
                                        "(one fetch of an RGB16F gradient atlas built once per scene: 6 bytes per "
                                        "voxel, 3x the value atlas's memory)",
                             choices=GRADIENT_SOURCES, command_line=True)
+    truncation: str = option("warn", '"warn": a frame that drops fragments (beyond K, behind the depth-peeling '
+                                     "layer cap) warns (TruncatedImageWarning) and counts its pixels in "
+                                     'RenderResult.truncated_pixels; "error": it raises TruncatedImageError',
+                             choices=TRUNCATION_POLICIES, scene_file=True, command_line=True)
 
     def __post_init__(self):
         for spec in OPTIONS.values():

@@ -43,25 +43,37 @@ def csg_layout(scene: Scene, leaf_index: dict) -> CsgLayout:
     nodes, children = [], []
     parent, root = {}, {}
 
-    def visit(node: CSGNode, root_slot: list) -> int:
-        entries = []
-        for c in node.children:
-            if isinstance(c, Leaf):
-                entries.append(leaf_index[id(c)])
-            else:
-                entries.append(-1 - visit(c, root_slot))
-        index = len(nodes)
-        first = len(children)
-        children.extend(entries)
-        nodes.append([CSG_CODE_OF_OP[node.op], first, len(entries), -1])
-        for c, e in zip(node.children, entries):
-            if isinstance(c, Leaf):
-                parent[id(c)] = index
-                root_slot.append(c)
-            else:
-                nodes[-1 - e][3] = index
-        return index
+    def visit(top: CSGNode, root_slot: list) -> int:
+        """Append ``top``'s subtree in post-order (children first, in order); returns its node index.
 
+        Iterative, with an explicit stack of (node, its children entries so far): a tree of any
+        depth costs one pass over its nodes and no Python recursion."""
+        stack = [(top, [])]
+        while True:
+            node, entries = stack[-1]
+            if len(entries) < len(node.children):
+                c = node.children[len(entries)]
+                if isinstance(c, Leaf):
+                    entries.append(leaf_index[id(c)])
+                else:
+                    stack.append((c, []))
+                continue
+            stack.pop()
+            index = len(nodes)
+            first = len(children)
+            children.extend(entries)
+            nodes.append([CSG_CODE_OF_OP[node.op], first, len(entries), -1])
+            for c, e in zip(node.children, entries):
+                if isinstance(c, Leaf):
+                    parent[id(c)] = index
+                    root_slot.append(c)
+                else:
+                    nodes[-1 - e][3] = index
+            if not stack:
+                return index
+            stack[-1][1].append(-1 - index)
+
+    scene.leaves()  # the tree checks (glvol.scene.scene.walk_items): each node once, no cycle, depth
     for item in scene.items:
         if isinstance(item, CSGNode):
             members = []
@@ -147,7 +159,18 @@ def leaf_records(order, atlas, tf_table, csg: CsgLayout) -> bytes:
         record["atlas_voxel_lo"] = voxel_lo
         record["atlas_voxel_hi"] = voxel_hi
         record["info"] = (flags, csg.leaf_parent[id(leaf)], csg.leaf_root[id(leaf)], 0)
+        _check_finite_record(record, leaf)
     return out.tobytes()
+
+
+def _check_finite_record(record, leaf) -> None:
+    """A field that float32 cannot hold (an extreme scale or placement) would make the leaf NaN on
+    the GPU: refuse it by name (glvol/render/checks.py refuses the known classes earlier)."""
+    for name in LEAF_RECORD.names:
+        value = record[name]
+        if value.dtype.kind == "f" and not np.all(np.isfinite(value)):
+            raise SceneError(f"leaf {leaf.name!r}: its GPU record field {name} overflows float32 "
+                             f"({np.asarray(value).tolist()}); scale the scene or the volume's spacing into float32's range")
 
 
 def csg_records(csg: CsgLayout) -> bytes:

@@ -5,10 +5,12 @@ resource bindings of the segment-casting kernels.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import TruncatedImageError, TruncatedImageWarning
 from ..gl import layout
 from ..gl.context import GL_DEPTH_CLAMP, GLContext, shared_context
 from ..gl.uniforms import mat4_uniform, set_uniforms
@@ -106,12 +108,33 @@ def rasterize_leaves(glctx: GLContext, program, gpu: GpuScene, camera: Camera, f
 
 @dataclass
 class RenderResult:
-    """An image and what it cost."""
+    """An image and what it cost.
+
+    ``truncated_pixels`` counts the pixels whose image misses part of its ray: fragments beyond
+    the K closest dropped (fragment lists), fragments behind layer ``max_layers`` left unpeeled
+    (depth peeling). Such a pixel is off by at most its transmittance left, ``1 - alpha``.
+    ``truncation`` says what was cut and how to avoid it (the text of the
+    :class:`~glvol.errors.TruncatedImageWarning`); None when nothing was.
+    """
 
     image: np.ndarray  # (H, W, 4) float32 premultiplied RGBA, row 0 = top
     stats: dict = field(default_factory=dict)
     timings_ms: dict = field(default_factory=dict)
     log: list = field(default_factory=list)
+    truncated_pixels: int = 0
+    truncation: str = None
+
+
+def report_truncation(result: RenderResult, options: RenderOptions) -> None:
+    """Make a truncated frame loud: a :class:`~glvol.errors.TruncatedImageWarning` (the CLI prints it
+    as one ``glvol: warning:`` line), or :class:`~glvol.errors.TruncatedImageError` when
+    ``options.truncation`` is "error". A medical image must not lose part of a ray without a word."""
+    if not result.truncated_pixels:
+        return
+    if options.truncation == "error":
+        raise TruncatedImageError(f"{result.truncation} [truncation='error']")
+    # stacklevel 3: the caller of the renderer's render().
+    warnings.warn(result.truncation, TruncatedImageWarning, stacklevel=3)
 
 
 class SceneRenderer:
@@ -123,4 +146,9 @@ class SceneRenderer:
         self.options = options or RenderOptions()
         self.scene = scene
         self.glctx.make_current()
-        self.gpu = GpuScene.build(self.glctx, scene, self.options)
+        self.gpu = GpuScene.build(self.glctx, scene, self.options, self.frame_memory())
+
+    def frame_memory(self) -> dict:
+        """Storage buffers (name -> bytes) a frame allocates besides the per-viewport ones, counted in
+        the scene's memory estimate (:meth:`GpuScene.estimate_memory`); none here."""
+        return {}
