@@ -47,6 +47,22 @@ def _ray_budget(text: str) -> float:
     return value
 
 
+def _priorities(text: str) -> dict:
+    """``--priorities KIND=P,...``: feature kinds and priorities in [0, 1], checked when given (not only
+    in adaptive mode, where an invalid table was once the only place it failed)."""
+    from glvol.adaptive.features import check_priorities
+    from glvol.errors import GlvolError
+
+    try:
+        table = {k.strip(): float(v) for k, v in (item.split("=") for item in text.split(","))}
+        check_priorities(table)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected KIND=P[,KIND=P...], got {text!r}") from None
+    except GlvolError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return table
+
+
 def _backend_arg(p):
     p.add_argument("--backend", choices=["auto", "egl", "osmesa"], default=None,
                    help="OpenGL backend (default: GLVOL_BACKEND or auto = EGL, then OSMesa)")
@@ -105,7 +121,7 @@ def _render_option_args(p):
 
 
 def _adaptive_args(p):
-    p.add_argument("--priorities", metavar="KIND=P,...",
+    p.add_argument("--priorities", type=_priorities, metavar="KIND=P,...",
                    help="adaptive: feature priorities in [0, 1] over the defaults (contours, exterior_silhouette, "
                         "ridges, valleys, suggestive_contours, suggestive_highlights), e.g. ridges=0,valleys=0.5")
     p.add_argument("--falloff-radius", type=_number(float, lo=0.0, lo_open=True), help="adaptive: priority falloff around features, pixels (default 6)")
@@ -115,14 +131,9 @@ def _adaptive_args(p):
 
 
 def _sampler_options(args) -> dict:
-    from glvol.errors import GlvolError
-
     options = {}
-    if args.priorities:
-        try:
-            options["priorities"] = {k.strip(): float(v) for k, v in (item.split("=") for item in args.priorities.split(","))}
-        except ValueError:
-            raise GlvolError(f"--priorities must read KIND=P[,KIND=P...], got {args.priorities!r}") from None
+    if args.priorities is not None:  # parsed and checked by _priorities
+        options["priorities"] = args.priorities
     for key in ("falloff_radius", "simplify_faces"):
         if getattr(args, key) is not None:
             options[key] = getattr(args, key)
@@ -340,10 +351,11 @@ def cmd_datasets(args):
 
 def cmd_ad(args):
     import glvol.ad
+    from glvol.errors import GlvolError
 
     if args.action == "emit":
-        if args.file is None:
-            raise SystemExit("glvol ad emit: name the kernel, e.g. glvol ad emit glsl/drr/drr.comp")
+        if args.file is None:  # a GlvolError: main prints it as one line and exits 2 (SystemExit escaped main)
+            raise GlvolError("ad emit: name the kernel, e.g. glvol ad emit glsl/drr/drr.comp")
         options = glvol.ad.ADOptions(volume_gradient=args.volume_gradient, partials=args.partials)
         sys.stdout.write(glvol.ad.adjoint_source(Path(args.file), options))
         return 0
@@ -495,7 +507,8 @@ def main(argv=None) -> int:
         try:
             rc = args.func(args)
         except GlvolError as exc:
-            print(f"glvol: error: {exc}", file=sys.stderr)
+            message = str(exc).replace("\r", "\\r").replace("\n", "\\n")  # one line, whatever a path or a library holds
+            print(f"glvol: error: {message}", file=sys.stderr)
             return 2
     return rc if isinstance(rc, int) else 0
 

@@ -37,9 +37,14 @@ def write_image(path, image: np.ndarray, background=(0.0, 0.0, 0.0), bits: int =
     """
     path = check_image_path(path)
     suffix = path.suffix.lower()
-    img = np.asarray(image, np.float32)
-    if img.ndim != 3 or img.shape[2] != 4:
-        raise GlvolError(f"expected an (H, W, 4) RGBA image, got shape {img.shape}")
+    try:
+        img = np.asarray(image, np.float32)
+        background = np.broadcast_to(np.asarray(background, np.float64), (3,))
+    except (TypeError, ValueError):
+        raise GlvolError(f"write_image: expected an (H, W, 4) RGBA array of numbers and a background of 3 numbers, "
+                         f"got {type(image).__name__} and {background!r}") from None
+    if img.ndim != 3 or img.shape[2] != 4 or min(img.shape) < 1:
+        raise GlvolError(f"expected an (H, W, 4) RGBA image with H, W >= 1, got shape {img.shape}")
     with atomic_output(path) as tmp:
         if suffix == ".png":
             write_png(tmp, over_background(img, background), bits)

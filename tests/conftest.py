@@ -1,5 +1,13 @@
-"""Shared fixtures: one GL context for the session, golden-image options."""
+"""Shared fixtures: one GL context for the session, golden-image options, the fuzzing profiles."""
+import pathlib
+
 import pytest
+
+from fuzzing import CASES, register_profiles
+
+# The hypothesis profiles of the fuzz tests (tests/fuzzing.py): short in the default run, long
+# under -m slow. Their example database lives under .pytest_cache, which git ignores.
+register_profiles(pathlib.Path(__file__).resolve().parents[1] / ".pytest_cache" / "hypothesis")
 
 
 def pytest_addoption(parser):
@@ -24,3 +32,13 @@ def glctx():
 @pytest.fixture
 def update_golden(request):
     return request.config.getoption("--update-golden")
+
+
+def pytest_terminal_summary(terminalreporter):
+    """How many cases each fuzz test ran and how they ended (docs/reliability.md quotes these)."""
+    if not CASES:
+        return
+    terminalreporter.section("fuzz cases")
+    for test, outcomes in sorted(CASES.items()):
+        detail = ", ".join(f"{k} {v}" for k, v in sorted(outcomes.items()))
+        terminalreporter.write_line(f"{test}: {sum(outcomes.values())} cases ({detail})")

@@ -448,7 +448,7 @@ CASES = {
     "primitive-missing": (BASE + OBJ + "[meshes.b]\nprimitive = 'torus'\nmajor_radius = 2", ["meshes.b: missing required key 'minor_radius' for primitive = \"torus\""]),
     "path-mesh-key": (BASE + OBJ + "[meshes.b]\npath = 'ball.stl'\nradius = 1", ["meshes.b.radius: unknown key for a path mesh", "path, repair"]),
     "camera-key": ("[camera]\neye = [0, 0, 1]\ntarget = [0, 0, 0]\nfov = 30" + BASE + OBJ, ["camera.fov: unknown key", "did you mean 'fov_y'"]),
-    "render-key": ("[render]\nsteps = 3" + BASE + OBJ, ["render.steps: unknown key", "brick_size, early_termination, empty_space_skipping, height, lighting, max_fragments, mode, scatter_g, scatter_samples, shadow_length, shadow_step_factor, step_factor, width"]),
+    "render-key": ("[render]\nsteps = 3" + BASE + OBJ, ["render.steps: unknown key", "brick_size, early_termination, empty_space_skipping, height, lighting, max_fragments, mode, scatter_g, scatter_samples, shadow_length, shadow_step_factor, step_factor, truncation, width"]),
     "light-key": ("[[lights]]\nkind = 'headlight'\ndirection = [0, 0, 1]" + BASE + OBJ, ["lights[0].direction: unknown key for kind = \"headlight\"", "color, intensity, kind"]),
     "csg-key": (BASE + OBJ + "[csg.c]\nop = 'union'\nchildren = ['ct']\nname = 'x'", ["csg.c.name: unknown key", "children, op"]),
     "tf-key": (BASE + OBJ + "[transfer_functions.t]\npreset = 'ct_bone'\nunit = 1", ["transfer_functions.t.unit: unknown key", "did you mean 'unit_distance'"]),
@@ -477,6 +477,11 @@ CASES = {
     "csg-missing-op": (BASE + OBJ + "[csg.d]\nchildren = ['ct']", ["csg.d: missing required key 'op'"]),
     "children-type": (BASE + OBJ + "[csg.d]\nop = 'union'\nchildren = 'ct'", ['csg.d.children: expected an array of object or csg node names, found "ct" (string)']),
     "nothing": (BASE, ["scene.toml: the scene has nothing to render"]),
+    # TOML integers are unbounded: one beyond float64 is not finite (it raised OverflowError; found by fuzzing)
+    # a path quoted in a message keeps it on one line (a newline in a file name is escaped)
+    "path-newline": (BASE.replace('"ct.npy"', '"c\\nt.npy"') + OBJ, ["volumes.ct.path: volume file not found: ", "c\\nt.npy"]),
+    "huge-integer": ("background = [1" + "0" * 400 + ", 0, 0]\n" + BASE + OBJ,
+                     ["background[0]: expected a finite number in [0, 1], found 1000"]),
     # types, lengths, NaN, ranges
     "rotate-string": (BASE + OBJ + 'transform = { rotate = "90" }', ['scene.toml: objects.ct.transform.rotate: expected an array of 3 numbers, found "90" (string)']),
     "rotate-element": (BASE + OBJ + 'transform = { rotate = [0, "x", 0] }', ['objects.ct.transform.rotate[1]: expected a number, found "x" (string)']),
@@ -570,6 +575,7 @@ def test_error_names_key_path(case, data_dir):
         load_scene_text(text, path=str(data_dir / "scene.toml"))
     msg = str(e.value)
     assert str(data_dir / "scene.toml") in msg
+    assert len(msg.splitlines()) == 1, f"not one line: {msg!r}"
     for part in expected:
         assert part in msg, f"{part!r} not in {msg!r}"
 
@@ -733,7 +739,7 @@ def test_render_setup_takes_the_file_then_the_overrides(data_dir):
     assert (changed.mode, changed.step_factor, changed.lighting) == ("mip", 2.0, "l1")
     with pytest.raises(SceneError, match="unknown render options"):
         f.render_setup(steps=3)
-    with pytest.raises(SceneError, match="camera viewport must be 1..16384"):
+    with pytest.raises(SceneError, match=r"camera viewport width must lie in 1\.\.16384, got 0"):
         f.render_setup(width=0)
 
 

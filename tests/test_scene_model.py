@@ -602,9 +602,9 @@ def test_csg_node_validation():
 
 
 def test_scene_items_must_be_leaves_or_csg():
-    with pytest.raises(SceneError, match="items must be Leaf or CSG nodes"):
+    with pytest.raises(SceneError, match=r"items\[0\] must be a Leaf or CSGNode, got Mesh 'box'"):
         Scene([Mesh.box((0, 0, 0), (1, 1, 1))])
-    with pytest.raises(SceneError, match="lights must be Light objects"):
+    with pytest.raises(SceneError, match=r"lights\[0\] must be a Light, got 'headlight' \(str\)"):
         Scene([material_leaf()], lights=["headlight"])
 
 
@@ -643,7 +643,7 @@ def test_camera_rejects_degenerate_views():
         Camera(eye=(1, 2, 3), target=(1, 2, 3))
     with pytest.raises(SceneError, match="parallel to the view direction"):
         Camera(eye=(0, 0, 10), target=(0, 0, 0), up=(0, 0, 1))
-    with pytest.raises(SceneError, match="three finite numbers"):
+    with pytest.raises(SceneError, match=r"camera eye must be finite: 1 NaN/Inf entries in \(0, nan, 10\)"):
         Camera(eye=(0, np.nan, 10))
 
 

@@ -63,7 +63,10 @@ def _read(path_or_text):
         path = Path(path_or_text)
         if not path.is_file():
             raise ADError(f"kernel file not found: {path}")
-        text = path.read_text()
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise ADError(f"{path}: not a GLSL text file (not UTF-8 text)") from None
         if "#include" in text:
             from ..gl.shader import GLSL_ROOT, assemble
 

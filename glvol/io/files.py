@@ -38,17 +38,33 @@ def check_output_path(path, suffixes=None) -> Path:
     if not isinstance(path, (str, os.PathLike)):
         raise OutputPathError(f"an output path must be a str or os.PathLike, got {type(path).__name__}")
     path = Path(path)
+    try:
+        return _checked_output_path(path, suffixes)
+    except OutputPathError:
+        raise
+    except (OSError, ValueError) as exc:  # a name too long, a NUL byte, a permission error on the way
+        reason = getattr(exc, "strerror", None) or " ".join(str(exc).split())
+        raise OutputPathError(f"{_shown(path)}: not a usable output path ({reason})") from None
+
+
+def _shown(path) -> str:
+    """``path`` for a message: as typed, or escaped (``ascii``) when it holds a control character."""
+    text = str(path)
+    return ascii(text) if any(ord(c) < 32 or c == "\x7f" for c in text) else text
+
+
+def _checked_output_path(path: Path, suffixes) -> Path:
     if path.is_dir():
-        raise OutputPathError(f"{path}: is a folder; give a file name")
+        raise OutputPathError(f"{_shown(path)}: is a folder; give a file name")
     if suffixes is not None and not path.name.lower().endswith(tuple(suffixes)):
-        raise OutputPathError(f"{path}: unsupported output type; use one of {', '.join(suffixes)}")
+        raise OutputPathError(f"{_shown(path)}: unsupported output type; use one of {', '.join(suffixes)}")
     parent = path.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not parent.is_dir():
-        raise OutputPathError(f"{path}: {parent} is a file, not a folder")
+        raise OutputPathError(f"{_shown(path)}: {parent} is a file, not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputPathError(f"{path}: folder {parent} is not writable")
+        raise OutputPathError(f"{_shown(path)}: folder {parent} is not writable")
     return path
 
 
@@ -85,9 +101,10 @@ def atomic_outputs(paths, suffixes=None):
         yield list(temps)
         for current, tmp in zip(paths, temps):
             os.replace(tmp, current)
-    except OSError as exc:
-        reason = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
-        raise OutputPathError(f"{current}: cannot write: {reason}") from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the name
+        reason = "the disk is full" if getattr(exc, "errno", None) == errno.ENOSPC else (
+            getattr(exc, "strerror", None) or " ".join(str(exc).split()))
+        raise OutputPathError(f"{_shown(current)}: cannot write: {reason}") from None
     finally:
         for tmp in temps:
             if tmp.exists():

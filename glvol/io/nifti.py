@@ -28,12 +28,13 @@ def read(path, name: str):
     try:
         img = nibabel.load(str(path))
     except Exception as exc:  # nibabel raises ImageFileError, OSError, EOFError, zlib.error, ...
-        raise SceneError(f"{path}: not a readable NIfTI file ({type(exc).__name__}: {exc})") from None
+        raise SceneError(f"{path}: not a readable NIfTI file ({type(exc).__name__}: {' '.join(str(exc).split())})") from None
     proxy = img.dataobj
     try:
         raw = np.asanyarray(proxy.get_unscaled()) if hasattr(proxy, "get_unscaled") else np.asanyarray(proxy)
     except Exception as exc:
-        raise SceneError(f"{path}: NIfTI voxel data cannot be read ({type(exc).__name__}: {exc})") from None
+        raise SceneError(f"{path}: NIfTI voxel data cannot be read ({type(exc).__name__}: "
+                         f"{' '.join(str(exc).split())})") from None
     if raw.ndim == 4 and raw.shape[3] == 1:
         raw = raw[..., 0]
     if raw.ndim != 3:

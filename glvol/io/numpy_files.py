@@ -21,19 +21,20 @@ _GEOMETRY_KEYS = ("spacing", "object_from_voxel", "patient_frame")
 def read(path, name: str, spacing=None):
     from ..scene import Volume
 
-    try:
-        loaded = np.load(str(path), allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
-        raise SceneError(f"{path}: not a readable NumPy file: {exc}") from None
-    if isinstance(loaded, np.ndarray):
-        return Volume(loaded, spacing=1.0 if spacing is None else spacing, name=name)
-    with loaded as z:
-        arrays = [k for k in z.files if k not in _GEOMETRY_KEYS]
-        if "data" not in z.files and len(arrays) != 1:
-            raise SceneError(f"{path}: an .npz volume holds 'data' (or one array) and optional "
-                             f"{', '.join(_GEOMETRY_KEYS)}; found {z.files}")
-        data = z["data" if "data" in z.files else arrays[0]]
-        stored = {k: z[k] for k in _GEOMETRY_KEYS if k in z.files}
+    with open(path, "rb") as f:  # our handle, closed whatever np.load raises
+        try:
+            loaded = np.load(f, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as exc:
+            raise SceneError(f"{path}: not a readable NumPy file: {' '.join(str(exc).split())}") from None
+        if isinstance(loaded, np.ndarray):
+            return Volume(loaded, spacing=1.0 if spacing is None else spacing, name=name)
+        with loaded as z:
+            arrays = [k for k in z.files if k not in _GEOMETRY_KEYS]
+            if "data" not in z.files and len(arrays) != 1:
+                raise SceneError(f"{path}: an .npz volume holds 'data' (or one array) and optional "
+                                 f"{', '.join(_GEOMETRY_KEYS)}; found {z.files}")
+            data = z["data" if "data" in z.files else arrays[0]]
+            stored = {k: z[k] for k in _GEOMETRY_KEYS if k in z.files}
     if "object_from_voxel" in stored:
         if spacing is not None:
             raise SceneError(f"{path}: the file carries its own object_from_voxel; do not pass spacing")

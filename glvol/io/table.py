@@ -13,7 +13,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..errors import SceneError
+from ..errors import GlvolError, SceneError
 from . import dicom, inr, inv3, metaimage, nifti, nrrd, numpy_files
 from .files import atomic_output, check_output_path
 from .orientation import PATIENT_FRAME, axis_codes
@@ -123,11 +123,17 @@ def load_volume(path, *, spacing=None, name: str = None, series: str = None):
         return dicom.read_series(path if path.is_dir() else path.parent, name, series_uid=series)
     if series is not None:
         raise SceneError(f"{path}: series= chooses a DICOM series; {fmt.name} files have none")
-    if fmt.read is numpy_files.read:
-        return numpy_files.read(path, name, spacing=spacing)
-    if spacing is not None:
+    if fmt.read is not numpy_files.read and spacing is not None:
         raise SceneError(f"{path}: spacing comes from the {fmt.name} header; do not pass it")
-    return fmt.read(path, name)
+    try:
+        if fmt.read is numpy_files.read:
+            return numpy_files.read(path, name, spacing=spacing)
+        return fmt.read(path, name)
+    except GlvolError:
+        raise
+    except Exception as exc:  # a reader library's own exception on a corrupt or truncated file
+        detail = " ".join(str(exc).split()) or "no detail"
+        raise SceneError(f"{path}: not a readable {fmt.name} file ({type(exc).__name__}: {detail})") from None
 
 
 def save_volume(volume, path) -> Path:

@@ -13,18 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SceneError
+from . import checks
 
 PROJECTIONS = ("perspective", "orthographic")
 #: Most pixels a side of an image glvol renders (camera viewports, C-arm detectors, scene files):
 #: the GL_MAX_TEXTURE_SIZE that OpenGL 4.3 requires of every driver.
 MAX_VIEWPORT = 16384
-
-
-def _vec3(value, what):
-    v = np.asarray(value, dtype=np.float64).reshape(-1)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise SceneError(f"{what}: expected three finite numbers, got {np.asarray(value).tolist()}")
-    return v
 
 
 @dataclass(eq=False)
@@ -52,24 +46,22 @@ class Camera:
     height: int = 512
 
     def __post_init__(self):
-        self.eye = _vec3(self.eye, "camera eye")
-        self.target = _vec3(self.target, "camera target")
-        self.up = _vec3(self.up, "camera up")
+        self.eye = checks.vector(self.eye, "camera eye")
+        self.target = checks.vector(self.target, "camera target")
+        self.up = checks.vector(self.up, "camera up")
         if np.linalg.norm(self.target - self.eye) == 0:
             raise SceneError("camera: eye and target coincide")
         if np.linalg.norm(np.cross(self.target - self.eye, self.up)) < 1e-9 * np.linalg.norm(self.target - self.eye):
             raise SceneError(f"camera: up {self.up.tolist()} is parallel to the view direction")
-        if self.projection not in PROJECTIONS:
-            raise SceneError(f"camera projection must be one of {PROJECTIONS}, got {self.projection!r}")
-        if not (0 < float(self.fov_y) < 180):
-            raise SceneError(f"camera fov_y must lie in (0, 180) degrees, got {self.fov_y}")
-        self.width, self.height = int(self.width), int(self.height)
-        if self.width < 1 or self.height < 1 or self.width > MAX_VIEWPORT or self.height > MAX_VIEWPORT:
-            raise SceneError(f"camera viewport must be 1..{MAX_VIEWPORT} pixels, got {self.width}x{self.height}")
+        self.projection = checks.choice(self.projection, "camera projection", PROJECTIONS)
+        self.fov_y = checks.number(self.fov_y, "camera fov_y", lo=0.0, hi=180.0, lo_open=True, hi_open=True,
+                                   unit="degrees")
+        # A viewport is whole pixels: 1.5 is refused, not truncated to 1 (as RenderOptions and the CLI do).
+        self.width = checks.integer(self.width, "camera viewport width", lo=1, hi=MAX_VIEWPORT)
+        self.height = checks.integer(self.height, "camera viewport height", lo=1, hi=MAX_VIEWPORT)
         if self.ortho_height is None:
             self.ortho_height = 2.0 * np.linalg.norm(self.target - self.eye) * np.tan(np.radians(self.fov_y) / 2)
-        if not (np.isfinite(self.ortho_height) and self.ortho_height > 0):
-            raise SceneError(f"camera ortho_height must be > 0, got {self.ortho_height}")
+        self.ortho_height = checks.number(self.ortho_height, "camera ortho_height", lo=0.0, lo_open=True, unit="mm")
 
     def with_viewport(self, width: int, height: int) -> "Camera":
         return Camera(self.eye, self.target, self.up, self.fov_y, self.projection, self.ortho_height, width, height)
@@ -132,12 +124,10 @@ def orbit(camera: Camera, frames: int, degrees_per_frame: float = 1.8, axis=None
     """
     from .transform import rotation
 
-    frames = int(frames)
-    if frames < 1:
-        raise SceneError(f"an orbit needs at least one frame, got {frames}")
-    if not np.isfinite(degrees_per_frame):
-        raise SceneError(f"orbit step must be finite degrees, got {degrees_per_frame!r}")
-    axis = camera.up if axis is None else _vec3(axis, "orbit axis")
+    checks.instance(camera, "orbit camera", Camera)
+    frames = checks.integer(frames, "an orbit needs at least one frame: frames", lo=1)
+    degrees_per_frame = checks.number(degrees_per_frame, "orbit step", unit="degrees per frame")
+    axis = camera.up if axis is None else checks.vector(axis, "orbit axis")
     if np.linalg.norm(axis) == 0:
         raise SceneError("orbit axis must not be zero")
     out = []
@@ -163,19 +153,17 @@ class Light:
     intensity: float = 1.0
 
     def __post_init__(self):
-        if self.kind not in LIGHT_KINDS:
-            raise SceneError(f"light kind must be one of {LIGHT_KINDS}, got {self.kind!r}")
-        self.direction = _vec3(self.direction, "light direction")
+        self.kind = checks.choice(self.kind, "light kind", LIGHT_KINDS)
+        self.direction = checks.vector(self.direction, "light direction")
         if self.kind == "directional":
             n = np.linalg.norm(self.direction)
             if n == 0:
                 raise SceneError("directional light: direction must not be zero")
             self.direction = self.direction / n
-        self.position = _vec3(self.position, "light position")
-        self.color = _vec3(self.color, "light color")
-        self.intensity = float(self.intensity)
-        if not (np.isfinite(self.intensity) and self.intensity >= 0):
-            raise SceneError(f"light intensity must be >= 0, got {self.intensity}")
+        self.position = checks.vector(self.position, "light position")
+        # A negative colour would subtract light; the scene files refuse it too.
+        self.color = checks.vector(self.color, "light color", lo=0.0)
+        self.intensity = checks.number(self.intensity, "light intensity", lo=0.0)
 
     def resolved(self, camera: Camera) -> "Light":
         """A headlight becomes a directional light along the camera's view direction."""

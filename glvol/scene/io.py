@@ -50,6 +50,7 @@ Full example
     shadow_length = 200.0           # mm, >= 0, longest shadow ray; default: to the light / out of the scene
     scatter_g = 0.3                 # Henyey-Greenstein asymmetry g in [-1, 1] (l2)
     scatter_samples = 15            # integer in 1..15, scatter samples per volume sample (l2)
+    truncation = "warn"             # or "error": a frame that drops fragments (beyond K) raises instead of warning
     # width = 800                   # image size, 1..16384; must agree with camera.width
     # height = 600
 
@@ -137,7 +138,9 @@ Objects and csg nodes
     be used at most once (as a child of one node, or as a top-level item) and
     csg nodes must not form cycles. To draw the same volume or mesh twice, make
     a second object that references it: all objects naming one volume/mesh
-    share one Volume/Mesh object.
+    share one Volume/Mesh object. Csg nodes nest at most ``MAX_CSG_DEPTH``
+    (128) levels (:data:`glvol.scene.scene.MAX_CSG_DEPTH`); a chain of one op
+    flattens into one node with all the children.
 ``render_items``
     Top-level items of the scene. Default: every object, then every csg node,
     that is not a child of a csg node, each in file order. With an explicit
@@ -167,9 +170,10 @@ from ..errors import GlvolError, SceneError
 from ..render.options import MODES as RENDER_MODES
 from ..render.options import OPTIONS, OptionSpec, RenderOptions
 from .camera import LIGHT_KINDS, MAX_VIEWPORT, PROJECTIONS, Camera, Light
+from .checks import one_line, range_text
 from .material import Material, Phong, Surface
-from .mesh import MESH_SUFFIXES, Mesh
-from .scene import CSG_OPS, CSGNode, Leaf, Scene
+from .mesh import CYLINDER_SECTIONS, MESH_SUFFIXES, SPHERE_SUBDIVISIONS, TORUS_SECTIONS, Mesh
+from .scene import CSG_OPS, MAX_CSG_DEPTH, CSGNode, Leaf, Scene
 from .transfer import PRESETS, TransferFunction
 from .transform import as_affine, euler_xyz, scaling, translation
 from .volume import Volume
@@ -291,16 +295,16 @@ def load_scene(path) -> SceneFile:
         with open(path, "rb") as f:
             raw = f.read()
     except FileNotFoundError:
-        raise SceneError(f"scene file not found: {path}") from None
+        raise SceneError(one_line(f"scene file not found: {path}")) from None
     except IsADirectoryError:
-        raise SceneError(f"{path}: is a directory, expected a .toml scene file") from None
+        raise SceneError(one_line(f"{path}: is a directory, expected a .toml scene file")) from None
     except OSError as e:
-        raise SceneError(f"{path}: cannot read the scene file: {e.strerror or e}") from e
+        raise SceneError(one_line(f"{path}: cannot read the scene file: {e.strerror or e}")) from e
     try:
         text = raw.decode("utf-8-sig")  # a byte order mark is tolerated
     except UnicodeDecodeError as e:
         line = raw[: e.start].count(b"\n") + 1
-        raise SceneError(f"{path}: line {line}: not UTF-8 text (TOML files must be UTF-8)") from None
+        raise SceneError(one_line(f"{path}: line {line}: not UTF-8 text (TOML files must be UTF-8)")) from None
     return load_scene_text(text, path=path)
 
 
@@ -371,6 +375,15 @@ def _show(v, limit: int = 60) -> str:
     return s if len(s) <= limit else s[: limit - 3] + "..."
 
 
+def _finite(v) -> bool:
+    """A TOML number that float64 holds: not NaN or Inf, and not an integer beyond 1.8e308
+    (TOML integers are unbounded; ``math.isfinite(10**400)`` raises OverflowError)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
 def _found(v) -> str:
     if isinstance(v, dict):
         return f"a table {_show(v)}"
@@ -381,16 +394,6 @@ def _found(v) -> str:
 
 def _names(d) -> str:
     return ", ".join(_key(k) for k in d) if d else "(none)"
-
-
-def _range_text(lo, hi, lo_open, hi_open) -> str:
-    if lo is not None and hi is not None:
-        return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-    if lo is not None:
-        return f"{'>' if lo_open else '>='} {lo:g}"
-    if hi is not None:
-        return f"{'<' if hi_open else '<='} {hi:g}"
-    return ""
 
 
 def _syntax_error(path, text, e) -> SceneError:
@@ -406,7 +409,7 @@ def _syntax_error(path, text, e) -> SceneError:
     reason = re.sub(r"\s*\(at [^)]*\)$", "", msg)
     shown = lines[line - 1].strip() if 0 < line <= len(lines) else ""
     tail = f": {shown}" if shown else ""
-    return SceneError(f"{path}: {where}: TOML syntax error: {reason}{tail}")
+    return SceneError(one_line(f"{path}: {where}: TOML syntax error: {reason}{tail}"))
 
 
 # ---- the loader -----------------------------------------------------------------------
@@ -430,7 +433,8 @@ class _Loader:
     # -- errors
 
     def error(self, where: str, msg: str, cls=SceneError) -> SceneError:
-        e = cls(f"{self.file}: {where}: {msg}" if where else f"{self.file}: {msg}")
+        # One line whatever it quotes: a path with a newline, a loader's message on several lines.
+        e = cls(one_line(f"{self.file}: {where}: {msg}" if where else f"{self.file}: {msg}"))
         e.glvol_located = True
         return e
 
@@ -443,9 +447,9 @@ class _Loader:
             if getattr(e, "glvol_located", False):
                 raise
             try:
-                new = type(e)(f"{self.file}: {where}: {e}")
+                new = type(e)(one_line(f"{self.file}: {where}: {e}"))
             except Exception:  # an exotic subclass signature
-                new = SceneError(f"{self.file}: {where}: {e}")
+                new = SceneError(one_line(f"{self.file}: {where}: {e}"))
             new.glvol_located = True
             raise new from e
 
@@ -488,7 +492,7 @@ class _Loader:
                 raise self.error(where, f"missing required key {k!r}{context}")
 
     def number(self, v, where, lo=None, hi=None, lo_open=False, hi_open=False, integer=False):
-        rng = _range_text(lo, hi, lo_open, hi_open)
+        rng = range_text(lo, hi, lo_open, hi_open)
         orig = v
         expected = ("an integer" if integer else "a number") + (f" {rng}" if rng else "")
         if integer:
@@ -497,7 +501,7 @@ class _Loader:
         else:
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise self.error(where, f"expected {expected}, found {_found(v)}")
-            if not math.isfinite(v):
+            if not _finite(v):
                 raise self.error(where, f"expected a finite number{f' {rng}' if rng else ''}, found {_show(v)}")
             v = float(v)
         if (lo is not None and (v <= lo if lo_open else v < lo)) or (hi is not None and (v >= hi if hi_open else v > hi)):
@@ -762,7 +766,8 @@ class _Loader:
             if "center" in t:
                 args["center"] = self.vector(t["center"], at("center"))
             if "subdivisions" in t:
-                args["subdivisions"] = self.number(t["subdivisions"], at("subdivisions"), lo=0, hi=7, integer=True)
+                lo, hi = SPHERE_SUBDIVISIONS
+                args["subdivisions"] = self.number(t["subdivisions"], at("subdivisions"), lo=lo, hi=hi, integer=True)
             return args
         if prim == "torus":
             major = self.number(t["major_radius"], at("major_radius"), **positive)
@@ -771,12 +776,14 @@ class _Loader:
                 raise self.error(at("minor_radius"), f"must be smaller than major_radius = {major:g} (a self-intersecting torus bounds no region), found {minor:g}")
             args = {"major_radius": major, "minor_radius": minor}
             if "sections" in t:
-                args["sections"] = self.number(t["sections"], at("sections"), lo=6, hi=1024, integer=True)
+                lo, hi = TORUS_SECTIONS
+                args["sections"] = self.number(t["sections"], at("sections"), lo=lo, hi=hi, integer=True)
             return args
         args = {"radius": self.number(t["radius"], at("radius"), **positive),
                 "height": self.number(t["height"], at("height"), **positive)}
         if "sections" in t:
-            args["sections"] = self.number(t["sections"], at("sections"), lo=3, hi=1024, integer=True)
+            lo, hi = CYLINDER_SECTIONS
+            args["sections"] = self.number(t["sections"], at("sections"), lo=lo, hi=hi, integer=True)
         return args
 
     def transfer_function(self, name, t, where) -> TransferFunction:
@@ -929,7 +936,12 @@ class _Loader:
         return f"defined objects: {_names(self.object_specs)}; csg nodes: {_names(self.csg_names)}"
 
     def check_graph(self) -> dict:
-        """Each item used at most once, no cycles. Returns child name -> key path of its use."""
+        """Each item used at most once, no cycles, csg nodes nested at most MAX_CSG_DEPTH levels.
+        Returns child name -> key path of its use.
+
+        Linear in the nodes and children: with one parent per node the parent links form chains,
+        and every node is walked up from once (a walk stops at a node an earlier walk resolved).
+        """
         parents, parent_of = {}, {}
         for name, spec in self.csg_specs.items():
             for i, c in enumerate(spec["children"]):
@@ -941,17 +953,43 @@ class _Loader:
                                          "in the scene (to draw the same volume or mesh again, define another object that "
                                          "references it)")
                 parents[c], parent_of[c] = at, name
-        # With one parent per node, a cycle is a chain of parents that returns to its start.
+        # level[n]: csg nodes from the top-level node down to n, n included (a top-level node: 1).
+        level, cycles = {}, []
         for start in self.csg_specs:
-            chain, node = [start], start
-            while node in parent_of:
-                node = parent_of[node]
-                if node == start:
-                    cycle = " -> ".join(reversed(chain + [start]))
-                    raise self.error(_join(_join("csg", start), "children"), f"cycle in csg nodes: {cycle}")
-                if node in chain:
-                    break  # a cycle not through start; found from its own members
+            path, on_path, node = [], set(), start
+            while node is not None and node not in level and node not in on_path:
+                path.append(node)
+                on_path.add(node)
+                node = parent_of.get(node)
+            if node in on_path:  # the walk came back to a node of its own: a cycle
+                cycles.append(path[path.index(node):])
+                for n in path:
+                    level[n] = 0  # resolved, so no later walk reports it again; the error below comes first
+            else:
+                above = 0 if node is None else level[node]
+                for n in reversed(path):
+                    above += 1
+                    level[n] = above
+        if cycles:
+            # Named from its member first in file order, walking up the parents (each contains the next).
+            order = {n: i for i, n in enumerate(self.csg_specs)}
+            first = min((min(c, key=order.__getitem__) for c in cycles), key=order.__getitem__)
+            chain, node = [first], parent_of[first]
+            while node != first:
                 chain.append(node)
+                node = parent_of[node]
+            raise self.error(_join(_join("csg", first), "children"),
+                             f"cycle in csg nodes: {' -> '.join(reversed(chain + [first]))}")
+        too_deep = [n for n in self.csg_specs if level[n] == MAX_CSG_DEPTH + 1]
+        if too_deep:
+            top, node = too_deep[0], too_deep[0]
+            while top in parent_of:
+                top = parent_of[top]
+            raise self.error(_join("csg", node), f"lies {MAX_CSG_DEPTH + 1} CSG levels deep ({top} -> ... -> {node}) or "
+                                                 f"deeper; at most {MAX_CSG_DEPTH} (MAX_CSG_DEPTH): flatten chains of one "
+                                                 "op into one node: a union of unions is one union with all their "
+                                                 "children, likewise intersections, and a difference whose first child is "
+                                                 "a difference is one difference")
         return parents
 
     def render_items(self, parents: dict) -> list:
@@ -982,12 +1020,23 @@ class _Loader:
     # -- building
 
     def build(self, name):
-        if name in self.object_specs:
-            return self.build_leaf(name, self.object_specs[name])
-        spec = self.csg_specs[name]
-        children = [self.build(c) for c in spec["children"]]
-        with self.model(spec["where"]):
-            return CSGNode(spec["op"], children, name=name)
+        """The object or csg node ``name`` with everything under it, children first and in order.
+
+        Iterative (a stack of names, each expanded once): a tree of any depth, one pass."""
+        built = {}
+        stack = [(name, False)]
+        while stack:
+            n, expanded = stack.pop()
+            if n in self.object_specs:
+                built[n] = self.build_leaf(n, self.object_specs[n])
+            elif expanded:
+                spec = self.csg_specs[n]
+                with self.model(spec["where"]):
+                    built[n] = CSGNode(spec["op"], [built.pop(c) for c in spec["children"]], name=n)
+            else:
+                stack.append((n, True))
+                stack.extend((c, False) for c in reversed(self.csg_specs[n]["children"]))
+        return built[name]
 
     def build_leaf(self, name, spec) -> Leaf:
         w = spec["where"]

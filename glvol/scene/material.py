@@ -3,16 +3,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from ..errors import SceneError
+from . import checks
 
 
 def _unit_rgb(value, what):
-    c = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,))
-    if not np.all(np.isfinite(c)) or np.any(c < 0) or np.any(c > 1):
-        raise SceneError(f"{what}: colour must be three values in [0, 1], got {np.asarray(value).tolist()}")
-    return tuple(float(x) for x in c)
+    """An RGB colour in [0, 1] (one number is a grey) as a tuple of floats."""
+    return tuple(float(x) for x in checks.vector(value, f"{what} colour", lo=0.0, hi=1.0, broadcast=True))
 
 
 @dataclass(eq=False)
@@ -26,13 +22,8 @@ class Phong:
 
     def __post_init__(self):
         for key in ("ambient", "diffuse", "specular"):
-            v = float(getattr(self, key))
-            if not (np.isfinite(v) and v >= 0):
-                raise SceneError(f"phong {key} must be finite and >= 0, got {v}")
-            setattr(self, key, v)
-        if not (np.isfinite(self.shininess) and self.shininess >= 1):
-            raise SceneError(f"phong shininess must be >= 1, got {self.shininess}")
-        self.shininess = float(self.shininess)
+            setattr(self, key, checks.number(getattr(self, key), f"phong {key}", lo=0.0))
+        self.shininess = checks.number(self.shininess, "phong shininess", lo=1.0)
 
     def as_vec4(self):
         return (self.ambient, self.diffuse, self.specular, self.shininess)
@@ -51,9 +42,9 @@ class Surface:
 
     def __post_init__(self):
         self.color = _unit_rgb(self.color, "surface")
-        self.opacity = float(self.opacity)
-        if not (np.isfinite(self.opacity) and 0.0 <= self.opacity <= 1.0):
-            raise SceneError(f"surface opacity must lie in [0, 1], got {self.opacity}")
+        self.opacity = checks.number(self.opacity, "surface opacity", lo=0.0, hi=1.0)
+        checks.instance(self.phong, "surface phong", Phong, "e.g. Phong(specular=0.6); None = the default Phong()",
+                        optional=True)
         if self.phong is None:
             self.phong = Phong()
 
@@ -82,9 +73,10 @@ class Material:
     name: str = "material"
 
     def __post_init__(self):
+        self.name = checks.name(self.name, "material name")
         self.color = _unit_rgb(self.color, f"material {self.name!r}")
-        self.extinction = float(self.extinction)
-        if not (np.isfinite(self.extinction) and self.extinction >= 0):
-            raise SceneError(f"material {self.name!r}: extinction must be finite and >= 0, got {self.extinction}")
+        self.extinction = checks.number(self.extinction, f"material {self.name!r}: extinction", lo=0.0, unit="mm^-1")
+        checks.instance(self.surface, f"material {self.name!r}: surface", Surface,
+                        "e.g. Surface(color=(1, 1, 1), opacity=0.3); None = no surface", optional=True)
         if self.surface is None:
             self.surface = Surface(opacity=0.0)

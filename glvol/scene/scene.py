@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SceneError
+from . import checks
 from .camera import Camera, Light
 from .material import Material, Phong
 from .mesh import Mesh
@@ -64,6 +65,18 @@ class Leaf:
     emission_only: bool = False
 
     def __post_init__(self):
+        self.name = checks.name(self.name, "leaf name")
+        what = f"leaf {self.name!r}"
+        checks.instance(self.volume, f"{what}: volume", Volume, "make one with Volume(data, spacing) or "
+                        "Volume.load(path)", optional=True)
+        checks.instance(self.transfer_function, f"{what}: transfer_function", TransferFunction,
+                        "e.g. TransferFunction.preset('ct_bone') or TransferFunction(points)", optional=True)
+        checks.instance(self.material, f"{what}: material", Material, "e.g. Material(color, extinction)",
+                        optional=True)
+        checks.instance(self.boundary, f"{what}: boundary", Mesh, "make one with Mesh.sphere(radius), "
+                        "Mesh.box(lo, hi) or Mesh.load(path)", optional=True)
+        checks.instance(self.shading, f"{what}: shading", Phong, "shading=Phong() shades with the default "
+                        "coefficients; None leaves the volume unshaded", optional=True)
         if self.volume is None and self.material is None:
             raise SceneError(f"leaf {self.name!r}: needs a volume (with a transfer function) or a material")
         if self.volume is not None and self.transfer_function is None:
@@ -72,7 +85,7 @@ class Leaf:
             raise SceneError(f"leaf {self.name!r}: transfer_function given without a volume")
         if self.volume is None and self.shading is not None:
             raise SceneError(f"leaf {self.name!r}: gradient shading needs a volume")
-        self.emission_only = bool(self.emission_only)
+        self.emission_only = checks.flag(self.emission_only, f"{what}: emission_only")
         if self.emission_only and self.shading is not None:
             raise SceneError(f"leaf {self.name!r}: an emission_only leaf is not lit; drop shading={self.shading!r}")
         #: True when the boundary is the volume's own box (empty-space skipping may replace it).
@@ -112,18 +125,37 @@ def volume_box_mesh(volume: Volume) -> Mesh:
 
 CSG_OPS = ("union", "intersection", "difference")
 
+#: Most CSG nodes on a path from a top-level item down to a leaf (a top-level leaf: 0, the leaves
+#: of ``Union(a, b)``: 1). Not a limit of the GPU: glsl/lib/csg.glsl evaluates the nodes in one
+#: loop over their post-order (no stack), so its cost is per node whatever the depth, and glvol
+#: walks trees iteratively (:func:`walk_items`). The limit is Python's: ``repr``, ``copy.deepcopy``
+#: and ``pickle`` recurse once or more per level and fail near 160-250 levels under the default
+#: recursion limit of 1000, so a deeper tree is a scene that cannot be printed, copied or sent to
+#: a worker process. Chains of one op flatten into one node (a union of unions is one union, and
+#: ``difference(difference(a, b), c)`` is ``difference(a, b, c)``), which is faster on the GPU too.
+MAX_CSG_DEPTH = 128
+
+_FLATTEN_HINT = ("flatten chains of one op into one node: a union of unions is one union (Union(a, b, c)), "
+                 "likewise intersections, and Difference(Difference(a, b), c) is Difference(a, b, c)")
+
 
 @dataclass(eq=False)
 class CSGNode:
-    """A CSG operation over leaves and other nodes (any depth)."""
+    """A CSG operation over leaves and other nodes, nested at most :data:`MAX_CSG_DEPTH` levels."""
 
     op: str
     children: list
     name: str = "csg"
 
     def __post_init__(self):
-        if self.op not in CSG_OPS:
-            raise SceneError(f"csg {self.name!r}: op must be one of {CSG_OPS}, got {self.op!r}")
+        self.name = checks.name(self.name, "csg node name")
+        self.op = checks.choice(self.op, f"csg {self.name!r}: op", CSG_OPS)
+        if isinstance(self.children, (Leaf, CSGNode)):
+            raise SceneError(f"csg {self.name!r}: children must be a list, got a single {type(self.children).__name__}; "
+                             f"pass [child] (or Union(child, ...))")
+        if isinstance(self.children, (str, bytes, dict)) or not hasattr(self.children, "__iter__"):
+            raise SceneError(f"csg {self.name!r}: children must be a list of Leaf or CSG nodes, got "
+                             f"{checks.shown(self.children)}")
         self.children = list(self.children)
         if len(self.children) < 1 or (self.op == "difference" and len(self.children) < 2):
             raise SceneError(f"csg {self.name!r}: {self.op} needs {'two' if self.op == 'difference' else 'one'} or more children")
@@ -145,9 +177,51 @@ def Difference(first, *rest, name="difference") -> CSGNode:
     return CSGNode("difference", [first, *rest], name)
 
 
+def walk_items(items, scene_name: str = "scene"):
+    """Every node under ``items`` with its depth, depth first in item order (pre-order), iteratively.
+
+    Yields ``(node, depth)``: a top-level item has depth 0, a child of a depth-d node depth d + 1,
+    so a leaf's depth is the number of CSG nodes above it. Linear in the number of nodes, and
+    the one walk that checks what a tree must be (raises :class:`SceneError`):
+
+    * every item and child is a Leaf or a CSGNode (children lists may be changed after the node
+      was made);
+    * every node appears once: a leaf or node used twice, or a node that contains itself (a
+      cycle, made by appending to ``children``), is named;
+    * no leaf lies deeper than :data:`MAX_CSG_DEPTH`.
+    """
+    seen = set()
+    stack = [(item, 0) for item in reversed(items)]
+    while stack:
+        node, depth = stack.pop()
+        if not isinstance(node, (Leaf, CSGNode)):
+            raise SceneError(f"scene {scene_name!r}: items must be Leaf or CSG nodes, got {type(node).__name__}")
+        if id(node) in seen:
+            if isinstance(node, Leaf):
+                raise SceneError(
+                    f"leaf {node.name!r} appears twice in scene {scene_name!r}; make a second Leaf "
+                    "that references the same mesh or volume (instancing)"
+                )
+            raise SceneError(f"csg node {node.name!r} appears twice in scene {scene_name!r} (or contains itself); "
+                             "a node has one parent: build a second node over new leaves")
+        seen.add(id(node))
+        if isinstance(node, CSGNode):
+            if depth + 1 > MAX_CSG_DEPTH:
+                raise SceneError(f"csg node {node.name!r} in scene {scene_name!r} lies {depth + 1} CSG levels deep; "
+                                 f"at most {MAX_CSG_DEPTH} (MAX_CSG_DEPTH): {_FLATTEN_HINT}")
+            stack.extend((c, depth + 1) for c in reversed(node.children))
+        yield node, depth
+
+
 @dataclass(eq=False)
 class Scene:
-    """Top-level items (leaves or CSG roots), lights, background and an optional default camera."""
+    """Top-level items (leaves or CSG roots), lights, background and an optional default camera.
+
+    An empty scene (``Scene()``, ``Scene([])``) is a scene being built: items come with
+    :meth:`add`. It has no bounds (:meth:`bounds` and :meth:`default_camera` raise) and the
+    renderers refuse it ("has nothing to render"), as the scene files refuse a file without
+    objects; it is never drawn as an empty image by accident of a missing item.
+    """
 
     items: list = field(default_factory=list)
     lights: list = field(default_factory=lambda: [Light("headlight")])
@@ -156,19 +230,16 @@ class Scene:
     name: str = "scene"
 
     def __post_init__(self):
-        self.items = list(self.items)
-        self.background = tuple(float(x) for x in np.broadcast_to(np.asarray(self.background, float), (3,)))
-        seen = set()
-        for leaf in self.leaves():
-            if id(leaf) in seen:
-                raise SceneError(
-                    f"leaf {leaf.name!r} appears twice in scene {self.name!r}; make a second Leaf "
-                    "that references the same mesh or volume (instancing)"
-                )
-            seen.add(id(leaf))
-        for light in self.lights:
-            if not isinstance(light, Light):
-                raise SceneError(f"scene {self.name!r}: lights must be Light objects, got {type(light).__name__}")
+        self.name = checks.name(self.name, "scene name")
+        what = f"scene {self.name!r}"
+        self.items = checks.items(self.items, f"{what}: items", (Leaf, CSGNode), "pass a list: Scene([leaf])")
+        self.lights = checks.items(self.lights, f"{what}: lights", Light,
+                                   "pass a list: lights=[light] (lights=[] for none)")
+        self.background = tuple(float(x) for x in checks.vector(self.background, f"{what}: background colour",
+                                                                 lo=0.0, hi=1.0, broadcast=True))
+        checks.instance(self.camera, f"{what}: camera", Camera, "e.g. Camera(eye, target, up)", optional=True)
+        for _ in walk_items(self.items, self.name):  # types, each node once, no cycles, depth
+            pass
 
     def add(self, item):
         """Append a top-level item; the scene is unchanged when the item is rejected."""
@@ -182,20 +253,7 @@ class Scene:
 
     def leaves(self) -> list:
         """All leaves, depth first in item order."""
-        out = []
-
-        def walk(node):
-            if isinstance(node, Leaf):
-                out.append(node)
-            elif isinstance(node, CSGNode):
-                for c in node.children:
-                    walk(c)
-            else:
-                raise SceneError(f"scene {self.name!r}: items must be Leaf or CSG nodes, got {type(node).__name__}")
-
-        for item in self.items:
-            walk(item)
-        return out
+        return [node for node, _ in walk_items(self.items, self.name) if isinstance(node, Leaf)]
 
     @property
     def has_csg(self) -> bool:
@@ -206,16 +264,20 @@ class Scene:
         from .transform import transform_points
 
         if not self.items:
-            raise SceneError(f"scene {self.name!r} is empty")
+            raise SceneError(f"scene {self.name!r} is empty: it has no bounds; add a Leaf or CSGNode first (Scene.add)")
         pts = np.concatenate([transform_points(l.world_from_object, l.boundary.vertices) for l in self.leaves()])
         return np.stack([pts.min(axis=0), pts.max(axis=0)])
 
     def default_camera(self, width=512, height=512, direction=(0.3, -1.0, 0.4), fov_y=30.0) -> Camera:
         """A perspective camera that frames the whole scene from ``direction``."""
+        d = checks.vector(direction, "default_camera direction")
+        if not np.any(d):
+            raise SceneError("default_camera direction must not be zero, got [0, 0, 0]")
+        fov_y = checks.number(fov_y, "default_camera fov_y", lo=0.0, hi=180.0, lo_open=True, hi_open=True,
+                              unit="degrees")
         lo, hi = self.bounds()
         center = (lo + hi) / 2
         radius = float(np.linalg.norm(hi - lo) / 2)
-        d = np.asarray(direction, float)
         d /= np.linalg.norm(d)
         distance = radius / np.sin(np.radians(fov_y) / 2) * 1.05
         up = (0.0, 0.0, 1.0) if abs(d[2]) < 0.99 else (0.0, 1.0, 0.0)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SceneError
+from . import checks
 
 #: Smallest |det| of the linear part accepted as invertible, relative to the
 #: scale of the matrix (cube of its largest column norm).
@@ -20,11 +21,9 @@ def as_affine(matrix, name: str = "transform") -> np.ndarray:
 
     Valid means: finite, last row ``[0, 0, 0, 1]`` and an invertible linear part.
     """
-    m = np.asarray(matrix, dtype=np.float64)
+    m = checks.real_array(matrix, f"{name}: the matrix", "a (4, 4) matrix of numbers")
     if m.shape != (4, 4):
         raise SceneError(f"{name}: expected a (4, 4) matrix, got shape {m.shape}")
-    if not np.all(np.isfinite(m)):
-        raise SceneError(f"{name}: contains NaN or Inf: {m.tolist()}")
     if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0]):
         raise SceneError(f"{name}: last row must be [0, 0, 0, 1], got {m[3].tolist()}")
     linear = m[:3, :3]
@@ -41,23 +40,23 @@ def identity() -> np.ndarray:
 
 def translation(offset) -> np.ndarray:
     m = np.eye(4)
-    m[:3, 3] = np.asarray(offset, dtype=np.float64).reshape(3)
+    m[:3, 3] = checks.vector(offset, "translation offset")
     return m
 
 
 def scaling(factors) -> np.ndarray:
-    f = np.broadcast_to(np.asarray(factors, dtype=np.float64), (3,))
+    f = checks.vector(factors, "scaling factors", broadcast=True)
     return np.diag([f[0], f[1], f[2], 1.0])
 
 
 def rotation(axis, angle_deg: float) -> np.ndarray:
     """Rotation by ``angle_deg`` degrees about ``axis`` (right hand rule)."""
-    a = np.asarray(axis, dtype=np.float64).reshape(3)
+    a = checks.vector(axis, "rotation axis")
     n = np.linalg.norm(a)
     if n == 0.0:
         raise SceneError("rotation axis must not be the zero vector")
     x, y, z = a / n
-    t = np.radians(angle_deg)
+    t = np.radians(checks.number(angle_deg, "rotation angle", unit="degrees"))
     c, s, C = np.cos(t), np.sin(t), 1.0 - np.cos(t)
     m = np.eye(4)
     m[:3, :3] = [
@@ -70,7 +69,7 @@ def rotation(axis, angle_deg: float) -> np.ndarray:
 
 def euler_xyz(angles_deg) -> np.ndarray:
     """Rotation R = Rz @ Ry @ Rx from angles (degrees) about x, y, z."""
-    ax, ay, az = np.asarray(angles_deg, dtype=np.float64).reshape(3)
+    ax, ay, az = checks.vector(angles_deg, "euler_xyz angles (degrees)")
     return rotation((0, 0, 1), az) @ rotation((0, 1, 0), ay) @ rotation((1, 0, 0), ax)
 
 
