@@ -318,3 +318,19 @@ def test_scene_file_loads_nrrd_and_dicom_folder_volumes(tmp_path):
     for leaf in leaves:
         np.testing.assert_allclose(leaf.volume.object_from_voxel, v.object_from_voxel, atol=1e-8)
         np.testing.assert_array_equal(leaf.volume.data, v.data)
+
+
+def test_dicom_slices_with_their_own_rescale_maps_are_rescaled_one_by_one(tmp_path):
+    import pydicom
+
+    v = _known_volume()
+    _write_dicom_series(tmp_path / "d", v)
+    first = tmp_path / "d" / "slice001.dcm"
+    ds = pydicom.dcmread(str(first))
+    ds.RescaleIntercept = "-1014"  # slice 1 alone: its values read 10 HU higher
+    ds.save_as(str(first))
+    data = io.load_volume(tmp_path / "d").data
+    expected = v.data.astype(np.float32)
+    expected[:, :, 1] += 10
+    assert data.dtype == np.float32
+    np.testing.assert_array_equal(data, expected)

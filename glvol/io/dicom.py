@@ -112,15 +112,14 @@ def read_series(folder, name: str, series_uid=None):
     except Exception as exc:  # compressed transfer syntaxes need extra handlers (pylibjpeg, gdcm)
         raise SceneError(f"{folder}: DICOM pixel data cannot be decoded ({type(exc).__name__}: {exc}); "
                          "install pylibjpeg or gdcm for compressed series") from None
-    slopes = {float(slices[i].get("RescaleSlope", 1.0) or 1.0) for i in order}
-    intercepts = {float(slices[i].get("RescaleIntercept", 0.0) or 0.0) for i in order}
+    maps = [(float(slices[i].get("RescaleSlope", 1.0) or 1.0), float(slices[i].get("RescaleIntercept", 0.0) or 0.0))
+            for i in order]  # (slope, intercept) of each slice, in stack order
     stack = np.stack([p.T for p in pixels], axis=2)  # (columns, rows, slices): i = column
-    if len(slopes) == 1 and len(intercepts) == 1:
-        data = rescaled(stack, slopes.pop(), intercepts.pop())
-    else:  # per-slice maps: physical values in float
-        data = np.stack([rescaled(p.T.astype(np.float64), float(slices[i].get("RescaleSlope", 1.0) or 1.0),
-                                  float(slices[i].get("RescaleIntercept", 0.0) or 0.0))
-                         for i, p in zip(order, pixels)], axis=2)
+    if len(set(maps)) == 1:
+        data = rescaled(stack, *maps[0])
+    else:  # per-slice maps: physical values in float64, stored as float32 like every float volume
+        slope, intercept = (np.array(column)[None, None, :] for column in zip(*maps))
+        data = (stack.astype(np.float64) * slope + intercept).astype(np.float32)
     return Volume(data, object_from_voxel=RAS_FROM_LPS @ geometry["lps_from_voxel"], name=name,
                   patient_frame=PATIENT_FRAME)
 
