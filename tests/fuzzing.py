@@ -49,18 +49,25 @@ def register_profiles(database_dir) -> None:
     settings.register_profile(LONG, max_examples=2000, **common)
 
 
-def fuzz_settings(profile: str, short: int, long: int) -> settings:
-    """Settings of ``profile`` with ``short`` / ``long`` examples (times ``GLVOL_FUZZ_SCALE``)."""
+def fuzz_settings(profile: str, short: int, long: int, fixed_short: bool = False) -> settings:
+    """Settings of ``profile`` with ``short`` / ``long`` examples (times ``GLVOL_FUZZ_SCALE``).
+
+    ``fixed_short``: the short profile draws the same examples every run (hypothesis
+    ``derandomize``), for tests whose first run of an example is slow and whose later runs are
+    cached (the GPU tests: Mesa keeps each compiled kernel specialization on disk); the long
+    profile still draws new examples every run.
+    """
     scale = float(os.environ.get("GLVOL_FUZZ_SCALE", "1"))
-    return settings(settings.get_profile(profile), max_examples=max(1, int((short if profile == SHORT else long) * scale)))
+    examples = max(1, int((short if profile == SHORT else long) * scale))
+    return settings(settings.get_profile(profile), max_examples=examples, derandomize=fixed_short and profile == SHORT)
 
 
 #: test name -> Counter of outcomes ("works", "refused", ...), printed by the terminal summary.
 CASES = collections.defaultdict(collections.Counter)
 
 
-def count(test: str, outcome: str) -> None:
-    CASES[test][outcome] += 1
+def count(test: str, outcome: str, n: int = 1) -> None:
+    CASES[test][outcome] += n
 
 
 def assert_one_line(exc: BaseException) -> str:

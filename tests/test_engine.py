@@ -18,11 +18,9 @@ from glvol.reference import render_reference
 from glvol.scene import (Camera, Difference, Intersection, Leaf, Light, Material, Mesh, Phong, Scene, Surface,
                          TransferFunction, Union, Volume, transform)
 
-from imagecompare import Tolerance, compare
+from imagecompare import REFERENCE_TOLERANCE, Tolerance, compare
 from scenes import (blob_volume, box_copies, cool_tf, look_at, material_box_scene, multi_volume_csg_scene, ramp_volume,
                     shaded_scene, staggered_faces_scene, warm_tf)
-
-REFERENCE_TOLERANCE = Tolerance(max_abs=0.01, rms=0.003, bad_fraction=0.005, bad_threshold=0.01)
 
 
 def gpu(scene, camera, **options):

@@ -33,8 +33,14 @@ uniform uvec2 viewportSize;
 uniform bool firstLayer;  // pixels without any fragment write their (empty) result once
 uniform bool lastLayer;   // the layer cap: pixels that still have a next layer are counted
 
-// Sorts this layer's group record in place by (t, meta), so the surface chosen among coincident
-// fragments does not depend on the order in which the rasterizer delivered them; returns its size.
+// Sorts this layer's group record in place by (leaf, t, meta): the surfaces of a group go in leaf
+// order (lib/segment_walk.glsl), whatever the order of the coincident fragments' t and of their
+// delivery by the rasterizer; returns its size.
+bool groupBefore(float tA, uint metaA, float tB, uint metaB) {
+    uint leafA = fragmentLeaf(metaA), leafB = fragmentLeaf(metaB);
+    return leafA != leafB ? leafA < leafB : (tA != tB ? tA < tB : metaA < metaB);
+}
+
 uint sortGroup(uint p) {
     uint size = min(peelGroups[p].count, uint(PEEL_GROUP_CAPACITY));
     for (uint g = 1u; g < size; ++g) {
@@ -42,7 +48,7 @@ uint sortGroup(uint p) {
         uint meta = peelGroups[p].meta[g];
         uint normal = peelGroups[p].normal[g];
         uint j = g;
-        while (j > 0u && (peelGroups[p].t[j - 1u] > t || (peelGroups[p].t[j - 1u] == t && peelGroups[p].meta[j - 1u] > meta))) {
+        while (j > 0u && groupBefore(t, meta, peelGroups[p].t[j - 1u], peelGroups[p].meta[j - 1u])) {
             peelGroups[p].t[j] = peelGroups[p].t[j - 1u];
             peelGroups[p].meta[j] = peelGroups[p].meta[j - 1u];
             peelGroups[p].normal[j] = peelGroups[p].normal[j - 1u];
@@ -57,13 +63,18 @@ uint sortGroup(uint p) {
 
 // Crosses this layer's group (lib/segment_walk.glsl) and returns the t of its last fragment.
 float crossLayerGroup(inout RayState s, Ray ray, uint p, uint size, float tFront) {
+    float tLast = tFront;
     beginGroup();
-    for (uint g = 0u; g < size; ++g) crossFragment(peelGroups[p].meta[g]);
+    for (uint g = 0u; g < size; ++g) {
+        crossFragment(peelGroups[p].meta[g]);
+        tLast = max(tLast, peelGroups[p].t[g]);
+    }
     endGroupCrossing();
 #if GROUP_SURFACES
+    // Sorted by leaf: a leaf's first fragment comes first, and groupSurface draws an item once.
     for (uint g = 0u; g < size; ++g) groupSurface(s, ray, peelGroups[p].t[g], peelGroups[p].meta[g], peelGroups[p].normal[g]);
 #endif
-    return size > 0u ? peelGroups[p].t[size - 1u] : tFront;
+    return tLast;
 }
 
 void main() {

@@ -15,6 +15,11 @@ out vec3 vNormal;
 void main() {
     vec4 pWorld = worldFromObject * vec4(inPosition, 1.0);
     vWorld = pWorld.xyz;
-    vNormal = mat3(normalWorldFromObject) * inNormal;
+    // Unit world vertex normals, interpolated (docs/rendering-model.md, "Surfaces"): under a
+    // non-uniform scaling the transformed normals differ in length, and interpolating them
+    // unnormalized would weight the vertices by those lengths.
+    vec3 nWorld = mat3(normalWorldFromObject) * inNormal;
+    float length2 = dot(nWorld, nWorld);
+    vNormal = length2 > 0.0 ? nWorld * inversesqrt(length2) : nWorld;
     gl_Position = clipFromWorld * pWorld;
 }

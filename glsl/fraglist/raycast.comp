@@ -83,10 +83,28 @@ void main() {
         }
         endGroupCrossing();
 #if GROUP_SURFACES
-        float tSurface = tGroup;
-        for (uint g = 0u; g < groupSize; ++g) {
-            if (g > 0u) nextFragment(groupCursor, tSurface, groupNode);
-            groupSurface(s, ray, tSurface, fragmentNodes[groupNode].meta, fragmentNodes[groupNode].normal);
+        // The group's surfaces in leaf order, not in the order of their t (coincident faces: a
+        // matter of rounding): each replay finds the first fragment of the next leaf in the group.
+        int lastLeaf = -1;
+        for (uint replays = 0u; replays < groupSize; ++replays) {
+            FragmentCursor replay = groupCursor;
+            float tReplay = tGroup;
+            uint nodeReplay = groupNode;
+            int nextLeaf = NUM_LEAVES;
+            float tSurface = tGroup;
+            uint surfaceNode = groupNode;
+            for (uint g = 0u; g < groupSize; ++g) {
+                if (g > 0u) nextFragment(replay, tReplay, nodeReplay);
+                int leaf = int(fragmentLeaf(fragmentNodes[nodeReplay].meta));
+                if (leaf > lastLeaf && leaf < nextLeaf) {
+                    nextLeaf = leaf;
+                    tSurface = tReplay;
+                    surfaceNode = nodeReplay;
+                }
+            }
+            if (nextLeaf == NUM_LEAVES) break;
+            groupSurface(s, ray, tSurface, fragmentNodes[surfaceNode].meta, fragmentNodes[surfaceNode].normal);
+            lastLeaf = nextLeaf;
         }
         if (rayTerminated(s)) break;
 #endif

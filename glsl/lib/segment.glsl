@@ -267,7 +267,8 @@ void integrateSegment(inout RayState s, Ray ray, float t0, float t1) {
     compositeExtinction(s, sigmaMaterial, emissionMaterial, L);
 }
 #else
-// Maximum intensity projection: the largest TF coordinate over all samples of all active volumes.
+// Maximum intensity projection: the largest TF coordinate over all samples of all active volumes;
+// a tie goes to the first leaf (docs/rendering-model.md, "MIP mode"), whatever the sample order.
 struct MipState {
     float u;
     int leaf;
@@ -275,7 +276,7 @@ struct MipState {
 
 void mipVolumeSample(VolumeRay vr, uint i, inout MipState m) {
     float u = transferCoordinate(vr.tfMap, volumeValue(vr, vr.start + float(i) * vr.step));
-    if (u > m.u) { m.u = u; m.leaf = vr.leaf; }
+    if (u > m.u || (u == m.u && vr.leaf < m.leaf)) { m.u = u; m.leaf = vr.leaf; }
 }
 
 void mipSegment(inout MipState m, inout RayState s, Ray ray, float t0, float t1) {

@@ -4,12 +4,15 @@
 // (glsl/depthpeel/layer.comp): both walk segment, group, segment, ... and differ only in where
 // the next group comes from (a sorted per-pixel list, or one peeled layer).
 //
-// A group has no size limit: the kernel streams its fragments through the calls below, in
-// fragment order (t ascending), so nothing per fragment is stored here:
+// A group has no size limit: the kernel streams its fragments through the calls below, so
+// nothing per fragment is stored here:
 //   beginGroup();                                  // the item values before the group
-//   for each fragment: crossFragment(meta);        // the inside counters
+//   for each fragment: crossFragment(meta);        // the inside counters (any order)
 //   endGroupCrossing();                            // CSG for the next segment
-//   for each fragment again: groupSurface(s, ray, t, meta, normal);   // HAS_SURFACES only
+//   for each leaf in the group, in leaf order, its first fragment (t ascending):
+//       groupSurface(s, ray, t, meta, normal);     // HAS_SURFACES only
+// Surfaces go in leaf order because the order of coincident fragments' t is a matter of float
+// rounding (and of the rasterizer's delivery order where the t are equal).
 //
 // Reads defines: NUM_LEAVES, HAS_CSG, NUM_CSG_NODES, HAS_SURFACES (0 | 1, default 0),
 //   MODE_MIP (0 | 1, default 0), NUM_LIGHTS (with HAS_SURFACES).
@@ -57,9 +60,9 @@ void endGroupCrossing() {
 }
 
 #if GROUP_SURFACES
-// One fragment of the group, in fragment order, after endGroupCrossing: each top-level item whose
-// value changed across the group draws one surface, at its first fragment whose leaf has a
-// visible surface.
+// One fragment of the group, after endGroupCrossing, the group's leaves in leaf order: each
+// top-level item whose value changed across the group draws one surface, at its first leaf (in
+// leaf order) that has a visible surface.
 void groupSurface(inout RayState s, Ray ray, float t, uint meta, uint normal) {
     int leaf = int(fragmentLeaf(meta));
     if (itemValue(leaf) == itemBefore[leaf] || leaves[leaf].surface.a <= 0.0) return;

@@ -155,7 +155,8 @@ def _rays_hitting_box(origins, directions, lo, hi) -> np.ndarray:
     for k in range(3):
         o, d = origins[:, k], directions[:, k]
         par = d == 0.0
-        with np.errstate(divide="ignore", invalid="ignore"):
+        # A direction component near 0 (5e-324) overflows to +-inf: the slab's far side, as wanted.
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             a = (lo[k] - o) / d
             b = (hi[k] - o) / d
         near = np.where(par, -np.inf, np.minimum(a, b))
@@ -230,7 +231,7 @@ def _mt_pairs(o, d, geo, tri):
     p = np.cross(d, e2)
     det = np.einsum("ij,ij->i", e1, p)
     s = o - geo.v0[tri]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # |u| -> inf: no hit
         u = np.einsum("ij,ij->i", s, p) / det
     lo_b, hi_b = -BARYCENTRIC_SLACK, 1.0 + BARYCENTRIC_SLACK
     k = np.nonzero((np.abs(det) > geo.cos_tol[tri]) & (u >= lo_b) & (u <= hi_b))[0]

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import SceneError
 from ..render.checks import check_renderable
+from ..render.records import gpu_leaf_order
 from ..scene.camera import Camera
 from ..scene.scene import Scene
 from .csg import CSGTables, build_gaps
@@ -193,7 +194,11 @@ def _ray_chunks(per_ray):
 def _surface_events(scene, leaves, tables, frags, gaps, O, D, lights):
     """Surface hits to composite: visible surfaces whose top-level item changes value, once per group and item.
 
-    Returns a dict of event arrays sorted by fragment (i.e. by ray, then t), or None.
+    In a group the surfaces go in leaf order (:func:`surface_order`), a leaf's own fragments in
+    t order: the order of coincident fragments' t is a matter of rounding
+    (docs/rendering-model.md, "Surfaces").
+
+    Returns a dict of event arrays sorted by group (i.e. by ray, then t), then leaf order, or None.
     """
     if len(frags.t) == 0:
         return None
@@ -205,7 +210,9 @@ def _surface_events(scene, leaves, tables, frags, gaps, O, D, lights):
     if len(f) == 0:
         return None
     # A top-level item's surface is drawn once per fragment group: coincident faces of
-    # A u A draw one surface, not two (the first visible one in fragment order).
+    # A u A draw one surface, not two (the item's first visible leaf in leaf order).
+    rank = surface_order(scene, leaves)[frags.leaf]
+    f = f[np.lexsort((f, rank[f], gaps.gap_before[f]))]
     _, first = np.unique(np.stack([gaps.gap_before[f], item[f]], axis=1), axis=0, return_index=True)
     f = f[np.sort(first)]
     ray = frags.ray[f]
@@ -218,7 +225,19 @@ def _surface_events(scene, leaves, tables, frags, gaps, O, D, lights):
         color[m] = phong(base, frags.normal[f[m]], -D[ray[m]], p[m], lights, s.phong)
     a = opacity[frags.leaf[f]]
     # slot 2g + 1: after the samples of gap g (the gap before the group), before gap g + 1.
-    return dict(ray=ray, slot=2 * gaps.gap_before[f] + 1, key=f.astype(np.float64), alpha=a, trans=1.0 - a, color=color)
+    # key: the leaf's rank, which orders the surfaces of one group (one per item, so one per leaf).
+    return dict(ray=ray, slot=2 * gaps.gap_before[f] + 1, key=rank[f].astype(np.float64), alpha=a, trans=1.0 - a,
+                color=color)
+
+
+def surface_order(scene, leaves) -> np.ndarray:
+    """(n_leaves,) int64: the rank of each of ``leaves`` (``scene.leaves()``) in leaf order, the order
+    in which the surfaces of one fragment group are composited: volume leaves first, then material
+    leaves, each in scene order (the GPU's leaf indices, :func:`glvol.render.records.gpu_leaf_order`)."""
+    index = {id(leaf): i for i, leaf in enumerate(leaves)}
+    rank = np.empty(len(leaves), np.int64)
+    rank[[index[id(leaf)] for leaf in gpu_leaf_order(scene)]] = np.arange(len(leaves))
+    return rank
 
 
 def _expand_samples(ctx):
