@@ -495,6 +495,10 @@ def build_parser() -> argparse.ArgumentParser:
     from cli import access as access_cli  # glvol access ...: its arguments beside its commands (cli/access.py)
 
     access_cli.add_parser(sub, _number, _backend_arg)
+
+    from cli import gallery as gallery_cli  # glvol gallery DATA... -o DIR | serve DIR (thesis Ch. 8, cli/gallery.py)
+
+    gallery_cli.add_parser(sub, _number, _backend_arg)
     return parser
 
 

@@ -27,6 +27,9 @@ BENCHMARKS = {
                      "(glvol's own DRR); resumable"),
     "io": ("glvol.bench.volume_io", "volume files: read/write time, size and exactness per format (NIfTI, NRRD, "
            "MetaImage, npz) against nibabel alone; the affine error NIfTI-1's float32 header would cause"),
+    "gallery": ("glvol.bench.gallery", "TF galleries (thesis 8.2): build time split into analysis and rendering; "
+                "thumbnail accuracy vs time (size, step factor); best thumbnail / combination vs presets vs random "
+                "TFs against hand-built reference renders"),
     "multivolume": ("glvol.bench.multivolume", "thesis scenes C1-C8, S1-S3: fragment lists vs depth peeling; "
                     "scaling with volumes and depth; accuracy vs time"),
 }
