@@ -9,6 +9,7 @@ affine, the inputs' patient frame) and a JSON summary, all or nothing.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import difflib
 import json
 import sys
@@ -39,18 +40,10 @@ def _mask_level(text: str) -> tuple:
     return path, int(level)
 
 
-def add_parser(sub, number, backend_arg) -> None:
-    """Declare ``glvol access`` and its subcommands on the top-level subparsers ``sub``."""
+def _input_arguments(q, number) -> None:
+    """The blocking structures and the target (path-safety and area-safety read the same case)."""
     from glvol.access import PRESETS
-    from glvol.access.chunks import CHUNK_SECONDS
-    from glvol.access.refine import COARSE_STRIDE
 
-    p = sub.add_parser("access", help="tumor accessibility (thesis Ch. 6): path-safety volumes")
-    actions = p.add_subparsers(dest="access_command", required=True)
-    q = actions.add_parser("path-safety", help="path-safety volumes (SVV, ISBV, IVBV, BVV; thesis 6.2.2, Alg. 4) "
-                                               "as NIfTI, and a JSON summary")
-    q.add_argument("-o", "--output", required=True, metavar="DIR",
-                   help="output folder: <kind>.nii.gz per value kind and summary.json")
     inputs = q.add_argument_group("blocking structures")
     inputs.add_argument("--labels", metavar="FILE", help="label map (any volume file glvol reads, or a DICOM folder)")
     inputs.add_argument("--preset", choices=sorted(PRESETS), help="label -> vulnerability level preset for --labels")
@@ -64,6 +57,20 @@ def add_parser(sub, number, backend_arg) -> None:
                         help="a synthetic ellipsoidal lesion of this diameter inside --lesion-in")
     target.add_argument("--lesion-in", metavar="NAME|ID", help="with --lesion: the label of --labels it lies in")
     target.add_argument("--seed", type=number(int, lo=0), default=0, help="with --lesion: its seed (default 0)")
+
+
+def add_parser(sub, number, backend_arg) -> None:
+    """Declare ``glvol access`` and its subcommands on the top-level subparsers ``sub``."""
+    from glvol.access.chunks import CHUNK_SECONDS
+    from glvol.access.refine import COARSE_STRIDE
+
+    p = sub.add_parser("access", help="tumor accessibility (thesis Ch. 6): path-safety volumes")
+    actions = p.add_subparsers(dest="access_command", required=True)
+    q = actions.add_parser("path-safety", help="path-safety volumes (SVV, ISBV, IVBV, BVV; thesis 6.2.2, Alg. 4) "
+                                               "as NIfTI, and a JSON summary")
+    q.add_argument("-o", "--output", required=True, metavar="DIR",
+                   help="output folder: <kind>.nii.gz per value kind and summary.json")
+    _input_arguments(q, number)
     grid = q.add_argument_group("computation")
     grid.add_argument("--kinds", type=_kinds, default=None, metavar="K[,K...]",
                       help="value kinds: svv, isbv, ivbv, bvv (default all four)")
@@ -79,16 +86,27 @@ def add_parser(sub, number, backend_arg) -> None:
     grid.add_argument("--epsilon", type=number(float, lo=0.0, lo_open=True), default=None,
                       help="SVV's eps: the largest blocking integral that does not block (default 0.1)")
     grid.add_argument("--method", choices=["brute", "fast"], default="brute",
-                      help="brute: Algorithm 4 on every voxel; fast: coarse-to-fine refinement near class "
-                           "boundaries (docs/access.md)")
-    grid.add_argument("--coarse-stride", type=number(int, lo=1), default=COARSE_STRIDE,
-                      help=f"fast method: coarse cell side in voxels, a power of two (default {COARSE_STRIDE})")
+                      help="brute: Algorithm 4 on every voxel; fast: clustered target elements, empty-space "
+                           "skipping, SVV near the class thresholds recomputed exactly (docs/access.md)")
+    grid.add_argument("--coarse-stride", type=number(int, lo=1), default=1,
+                      help=f"fast method: coarse-to-fine output with this cell side in voxels, a power of two "
+                           f"(default 1: every voxel; {COARSE_STRIDE} is faster, but interpolated blocking values "
+                           f"may be far off at single voxels: docs/access.md)")
     grid.add_argument("--chunk-seconds", type=number(float, lo=0.0, lo_open=True), default=CHUNK_SECONDS,
                       help=f"target duration of one GPU dispatch (default {CHUNK_SECONDS})")
     grid.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                       help="progress bar on stderr (default: when stderr is a terminal)")
+    breathing = q.add_argument_group("respiration (thesis 6.5.1)")
+    breathing.add_argument("--phases", type=number(int, lo=1), default=1, metavar="N",
+                           help="breathing phases: a path is safe only if safe in every phase (default 1: no "
+                                "breathing; the thesis uses 10-20)")
+    breathing.add_argument("--amplitude", type=number(float, lo=0.0), default=None, metavar="MM",
+                           help="with --phases: largest craniocaudal displacement (default 10)")
+    breathing.add_argument("--falloff", type=number(float, lo=0.0, lo_open=True), default=None, metavar="MM",
+                           help="with --phases: Gaussian falloff of the motion around the target (default 80)")
     backend_arg(q)
     q.set_defaults(func=cmd_path_safety)
+    _add_view_parsers(actions, number, backend_arg)
 
 
 def _label(text: str, table, what: str) -> int:
@@ -192,6 +210,11 @@ def cmd_path_safety(args):
 
     out_dir = Path(args.output)
     kinds = args.kinds or list(access.KINDS)
+    if args.phases == 1 and (args.amplitude is not None or args.falloff is not None):
+        from glvol.errors import ValidationError
+
+        raise ValidationError("--amplitude and --falloff shape the breathing motion; give --phases N (N > 1) too")
+    breathing = None
     paths = [out_dir / f"{k}.nii.gz" for k in kinds] + [out_dir / "summary.json"]
     for p in paths:  # before the work, not after it
         io.check_output_path(p)
@@ -210,21 +233,383 @@ def cmd_path_safety(args):
         glctx = shared_context(args.backend)
         start = time.perf_counter()
         run = dict(glctx=glctx, chunk_seconds=args.chunk_seconds, progress=args.progress, stats=stats)
+        reports = []  # the fast method's report of each phase (one without --phases)
         if args.method == "fast":
-            report = refine.RefinementReport()
-            results = refine.path_safety_fast(case, kinds, coarse_stride=args.coarse_stride, report=report, **run)
+            def compute(c, k):
+                reports.append(refine.RefinementReport())
+                return refine.path_safety_fast(c, k, coarse_stride=args.coarse_stride, report=reports[-1], **run)
         else:
-            results = gpu.path_safety(case, kinds, **run)
+            def compute(c, k):
+                return gpu.path_safety(c, k, **run)
+        if args.phases > 1:
+            results, breathing = _breathing_path_safety(args, target, blockers, options, kinds, compute, seconds)
+            for entry, phase_report in zip(breathing["per_phase"], reports):
+                entry["fast_exact_share"] = phase_report.exact_share
+        else:
+            results = compute(case, kinds)
+        report = reports[0] if reports else None  # the summary's "fast" section: the reference phase
     except KeyboardInterrupt:
         print("glvol: interrupted; nothing written", file=sys.stderr)
         return INTERRUPTED
     seconds["path_safety"] = time.perf_counter() - start
     frame = getattr(labels, "patient_frame", None) if labels is not None else None
     summary = _summary(args, case, results, lesion, seconds, stats, report)
+    if breathing is not None:
+        summary["respiration"] = breathing
     with io.files.atomic_outputs(paths) as temps:
         for kind, tmp in zip(kinds, temps):
             io.save_volume(results[kind].as_volume(OUTSIDE_ROI, f"path safety ({kind})", frame), tmp)
         temps[-1].write_text(json.dumps(summary, indent=2) + "\n")
     print(f"glvol: path safety ({', '.join(kinds)}) on {'x'.join(map(str, case.grid.shape))} voxels "
           f"({summary['grid']['roi_voxels']} in the ROI) in {seconds['path_safety']:.1f} s -> {out_dir}", file=sys.stderr)
+    return 0
+
+
+def _breathing_path_safety(args, target, blockers, options: dict, kinds, compute, seconds: dict) -> tuple:
+    """Path safety over ``args.phases`` breathing phases (thesis 6.5.1), combined: safe only if safe in every phase."""
+    import numpy as np
+
+    from glvol.access import classes, respiration
+
+    motion = {}
+    if args.amplitude is not None:
+        motion["amplitude_mm"] = args.amplitude
+    if args.falloff is not None:
+        motion["falloff_mm"] = args.falloff
+    breathing = respiration.Breathing(target.centroid_world, phases=args.phases, **motion)
+    start = time.perf_counter()
+    combined, per_phase = respiration.path_safety_breathing(target, blockers, breathing, kinds, compute=compute,
+                                                            **options)
+    seconds["phases"] = time.perf_counter() - start
+    phases = []
+    for k, result in enumerate(per_phase):
+        entry = {"phase": k, "scale": breathing.scale(k)}
+        if "svv" in result:
+            entry["svv_classes"] = classes.class_counts(classes.svv_classes(result["svv"].values))
+        phases.append(entry)
+    first = next(iter(combined.values()))
+    lost = int(np.count_nonzero(first.grid.in_roi() & ~first.in_roi))
+    return combined, {"phases": breathing.phases, "roi_voxels_without_value": lost, "amplitude_mm": breathing.amplitude_mm,
+                      "falloff_mm": breathing.falloff_mm, "direction": [float(v) for v in breathing.direction],
+                      "centre_mm": [float(v) for v in breathing.centre_world], "per_phase": phases,
+                      "combined": "worst of every phase (min SVV, max of the blocking kinds), warped back to the "
+                                  "reference phase; NaN where a phase has no value"}
+
+
+def _point(text: str) -> tuple:
+    parts = text.replace(" ", "").split(",")
+    try:
+        values = tuple(float(v) for v in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(abs(v) < float("inf") for v in values):
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z in mm (three numbers separated by commas), got {text!r}")
+    return values
+
+
+def _numbers(count: int, what: str):
+    def parse(text: str) -> tuple:
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            values = ()
+        if len(values) != count:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return values
+
+    parse.__name__ = what
+    return parse
+
+
+def _planes(text: str) -> list:
+    from glvol.access.mpr import ORIENTATIONS
+
+    names = [t.strip().lower() for t in text.split(",") if t.strip()]
+    allowed = list(ORIENTATIONS) + ["oblique"]
+    bad = [n for n in names if n not in allowed]
+    if not names or bad:
+        raise argparse.ArgumentTypeError(f"expected planes from {','.join(allowed)} separated by commas, got {text!r}")
+    return list(dict.fromkeys(names))
+
+
+def _add_view_parsers(actions, number, backend_arg) -> None:
+    """``area-safety``, ``trajectory``, ``mpr`` and ``view`` (thesis 6.2.3, 6.2.4, Table 6.2)."""
+    from glvol.access import area, palette
+
+    def path_safety_arg(q, required=True):
+        q.add_argument("--path-safety", required=required, metavar="DIR",
+                       help="the output folder of glvol access path-safety (<kind>.nii.gz, summary.json)")
+        q.add_argument("--kind", default="svv", choices=["svv", "isbv", "ivbv", "bvv"],
+                       help="which value kind to use (default svv)")
+
+    def thresholds(q):
+        q.add_argument("--safe-threshold", type=number(float, lo=0.0), default=None, metavar="V",
+                       help="class threshold: SVV at and above it is safe (default 90); a blocking kind below it")
+        q.add_argument("--unsafe-threshold", type=number(float, lo=0.0), default=None, metavar="V",
+                       help="class threshold: SVV below it is unsafe (default 50); a blocking kind above it")
+
+    q = actions.add_parser("area-safety", help="area-safety geometry (thesis 6.2.3) as PLY with per-vertex safety "
+                                               "class, cluster and weight, and a JSON summary")
+    q.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder: area_safety.ply, "
+                                                                       "area_safety.json")
+    _input_arguments(q, number)
+    crit = q.add_argument_group("safety criterion (one of)")
+    crit.add_argument("--path-safety", metavar="DIR", help="stop where this path-safety volume leaves the safe "
+                                                           "class (the output folder of glvol access path-safety)")
+    crit.add_argument("--kind", default="svv", choices=["svv", "isbv", "ivbv", "bvv"],
+                      help="with --path-safety: the value kind (default svv)")
+    crit.add_argument("--threshold", type=number(float, lo=0.0), default=None, metavar="V",
+                      help="with --path-safety: SVV below it is unsafe (default 90); a blocking kind above it "
+                           "(required for those)")
+    crit.add_argument("--blocking", type=number(float, lo=0.0), default=None, metavar="B",
+                      help=f"instead: stop where the blocking value b exceeds B (the fast preview; e.g. "
+                           f"{area.BLOCKING_THRESHOLD})")
+    geo = q.add_argument_group("geometry")
+    geo.add_argument("--distance", type=number(float, lo=0.0, lo_open=True), default=None, metavar="MM",
+                     help="extrusion distance (default: to the path-safety ROI's edge, or "
+                          f"{area.DISTANCE_MM:g} mm with --blocking)")
+    geo.add_argument("--spacing", type=number(float, lo=0.0, lo_open=True), default=None, metavar="MM",
+                     help="longest extruded edge (default the path-safety spacing, or the blocking grid's)")
+    geo.add_argument("--margin", type=number(float, lo=0.0), default=None, metavar="MM",
+                     help="with --blocking: safety margin (default 5)")
+    q.set_defaults(func=cmd_area_safety)
+
+    q = actions.add_parser("trajectory", help="score a needle (thesis Table 6.2): path safety at the entry point "
+                                              "and relative area safety")
+    path_safety_arg(q)
+    q.add_argument("--area", metavar="PLY", help="area-safety geometry (glvol access area-safety)")
+    q.add_argument("--entry", type=_point, required=True, metavar="X,Y,Z", help="entry point, mm (patient frame)")
+    q.add_argument("--target", type=_point, required=True, metavar="X,Y,Z", help="target point in the tumor, mm")
+    q.add_argument("--json", metavar="FILE", help="also write the scores as JSON")
+    q.set_defaults(func=cmd_trajectory)
+
+    q = actions.add_parser("mpr", help="axial, coronal, sagittal and oblique slices with path and area safety "
+                                       "(thesis 6.2.4, Fig. 6.1b) as PNG")
+    q.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder: <plane>.png")
+    path_safety_arg(q, required=False)
+    thresholds(q)
+    q.add_argument("--area", metavar="PLY", help="area-safety geometry: drawn as thick lines")
+    q.add_argument("--ct", metavar="FILE", help="grey-value volume (the CT)")
+    q.add_argument("--window", type=_numbers(2, "CENTRE,WIDTH"), default=None, metavar="CENTRE,WIDTH",
+                   help="grey window (default 40,400 HU: soft tissue)")
+    q.add_argument("--labels", action="append", default=[], metavar="FILE", help="a label map to overlay (repeatable)")
+    q.add_argument("--planes", type=_planes, default=None, metavar="P[,P...]",
+                   help="axial, coronal, sagittal, oblique (default all four; oblique needs --entry/--target "
+                        "or --area)")
+    q.add_argument("--entry", type=_point, metavar="X,Y,Z", help="needle entry: the oblique plane contains the needle")
+    q.add_argument("--target", type=_point, metavar="X,Y,Z", help="needle target point")
+    q.add_argument("--centre", type=_point, metavar="X,Y,Z",
+                   help="where the standard planes cross (default the needle's target, else the ROI centre)")
+    q.add_argument("--size", type=number(float, lo=0.0, lo_open=True), default=160.0, metavar="MM",
+                   help="side of each slice (default 160)")
+    q.add_argument("--pixel", type=number(float, lo=0.0, lo_open=True), default=0.5, metavar="MM",
+                   help="pixel size (default 0.5)")
+    q.add_argument("--preset", choices=sorted(palette.PRESETS), default="traffic",
+                   help="colours: traffic (green/yellow/red) or blue_yellow (colour-blind)")
+    q.set_defaults(func=cmd_mpr)
+
+    q = actions.add_parser("view", help="3D view (thesis 6.2.4, Fig. 6.1a): a glvol render scene file with the "
+                                        "path-safety volume as an emission-only leaf, and its image")
+    q.add_argument("-o", "--output", required=True, metavar="DIR",
+                   help="output folder: view.toml, safety.nii.gz (the volume it renders), view.png")
+    path_safety_arg(q)
+    thresholds(q)
+    q.add_argument("--ct", metavar="FILE", help="the CT (bone shaded, faint soft tissue)")
+    q.add_argument("--area", metavar="PLY", help="area-safety geometry: a translucent surface")
+    q.add_argument("--preset", choices=sorted(palette.PRESETS), default="traffic",
+                   help="colours: traffic (green/yellow/red) or blue_yellow (colour-blind)")
+    q.add_argument("--opacity", type=_numbers(3, "SAFE,MEDIUM,UNSAFE"), default=None, metavar="S,M,U",
+                   help="class opacities per voxel edge (default 0.02,0.04,0: safe and medium paths only)")
+    q.add_argument("--view-radius", type=number(float, lo=0.0, lo_open=True), default=None, metavar="MM",
+                   help="half the height the camera frames (default 1.5 x the ROI radius)")
+    q.add_argument("--width", type=number(int, lo=1, hi=16384), default=384)
+    q.add_argument("--height", type=number(int, lo=1, hi=16384), default=384)
+    q.add_argument("--render", action=argparse.BooleanOptionalAction, default=True,
+                   help="render view.png (default) or only write the scene file")
+    backend_arg(q)
+    q.set_defaults(func=cmd_view)
+
+
+def cmd_area_safety(args):
+    import numpy as np
+
+    from glvol import access, io
+    from glvol.access import area
+    from glvol.access.files import load_path_safety
+    from glvol.errors import ValidationError
+
+    if (args.path_safety is None) == (args.blocking is None):
+        raise ValidationError("give one safety criterion: --path-safety DIR or --blocking B")
+    if args.blocking is not None and args.threshold is not None:
+        raise ValidationError("--threshold applies to --path-safety; --blocking B is its own threshold")
+    if args.path_safety is not None and args.margin is not None:
+        raise ValidationError("--margin applies to --blocking; the path-safety volume carries its own margin")
+    out_dir = Path(args.output)
+    paths = [out_dir / "area_safety.ply", out_dir / "area_safety.json"]
+    for p in paths:
+        io.check_output_path(p)
+    start = time.perf_counter()
+    labels, blockers, target, lesion = _inputs(args)
+    if args.path_safety is not None:
+        result = load_path_safety(args.path_safety, [args.kind])[args.kind]
+        offset = float(np.linalg.norm(result.grid.centre_world - target.centroid_world))
+        if offset > float(np.min(result.grid.spacing)):
+            from glvol.errors import AccessError
+
+            raise AccessError(f"{args.path_safety} was computed for a target centred {offset:.1f} mm away from this "
+                              "one; give the same target arguments as to glvol access path-safety")
+        criterion = area.path_safety_criterion(result, args.threshold)
+        if args.spacing is not None:
+            criterion = dataclasses.replace(criterion, spacing_mm=args.spacing)
+    else:
+        distance = area.DISTANCE_MM if args.distance is None else args.distance
+        reach = max(float(area.target_ellipsoid(target).semi_axes_mm.max()), target.radius_mm())
+        options = {"roi_radius_mm": distance + reach + 1.0}  # b is needed wherever a vertex can be extruded
+        if args.margin is not None:
+            options["margin_mm"] = args.margin
+        case = access.prepare(target, blockers, **options)
+        criterion = area.blocking_criterion(case.blocking, args.blocking, target, args.spacing)
+    geometry = area.area_safety(target, criterion, args.distance)
+    seconds = time.perf_counter() - start
+    summary = {"format": "glvol.access.area_safety/1", "target": target.name, "seconds": seconds,
+               **geometry.summary(), "ply": paths[0].name,
+               "ply_vertex_attributes": {
+                   "safety_class": "0 safe (extruded the full distance), 2 unsafe",
+                   "cluster": "safe cluster, largest first; -1 for unsafe vertices",
+                   "weight": "cluster volume / largest cluster volume (0..1)",
+                   "cluster_volume_mm3": "the cluster's volume (divergence theorem)",
+                   "extrusion_mm": "how far the vertex got", "nx, ny, nz": "the extrusion direction"}}
+    if lesion is not None:
+        summary["lesion"] = {"diameter_mm": lesion.diameter_mm, "seed": lesion.seed,
+                             "centre_mm": [float(v) for v in lesion.centre_world]}
+    with io.files.atomic_outputs(paths) as (ply, js):
+        geometry.save_ply(ply)
+        js.write_text(json.dumps(summary, indent=2) + "\n")
+    volumes = ", ".join(f"{v:.0f}" for v in geometry.cluster_volumes_mm3[:5])
+    print(f"glvol: area safety ({criterion.name}, {geometry.distance_mm:.1f} mm): {len(geometry.cluster)} vertices, "
+          f"{int(geometry.safe.sum())} safe, {len(geometry.cluster_volumes_mm3)} clusters "
+          f"({volumes}{' ...' if len(geometry.cluster_volumes_mm3) > 5 else ''} mm3) in {seconds:.1f} s -> {out_dir}",
+          file=sys.stderr)
+    return 0
+
+
+def cmd_trajectory(args):
+    from glvol.access import area, trajectory
+    from glvol.access.files import load_path_safety
+
+    if args.json is not None:
+        from glvol import io
+
+        io.check_output_path(args.json)
+    results = load_path_safety(args.path_safety)
+    geometry = area.load_area_safety(args.area) if args.area else None
+    score = trajectory.trajectory_score(args.entry, args.target, results, geometry)
+    values = ", ".join(f"{name} {v:.4g}{' %' if name == 'svv' else ''}" for name, v in score.path_safety.items())
+    line = f"glvol: trajectory {score.length_mm:.1f} mm: path safety {values}"
+    if score.area_safety_percent is not None:
+        where = f"cluster {score.cluster}" if score.cluster >= 0 else "an unsafe area"
+        line += f"; relative area safety {score.area_safety_percent:.1f} % ({where})"
+    print(line, file=sys.stderr)
+    print(json.dumps(score.summary()))
+    if args.json is not None:
+        from glvol.io.files import atomic_output
+
+        with atomic_output(args.json) as tmp:
+            tmp.write_text(json.dumps(score.summary(), indent=2) + "\n")
+    return 0
+
+
+def cmd_mpr(args):
+    from glvol import io
+    from glvol.access import area, mpr
+    from glvol.access.files import load_path_safety
+    from glvol.errors import ValidationError
+
+    if (args.entry is None) != (args.target is None):
+        raise ValidationError("--entry and --target give the needle together")
+    planes = args.planes or ["axial", "coronal", "sagittal", "oblique"]
+    if "oblique" in planes and args.entry is None and args.area is None:
+        if args.planes is not None:
+            raise ValidationError("the oblique plane follows a needle (--entry/--target) or a safe area (--area)")
+        planes = [p for p in planes if p != "oblique"]
+        print("glvol: note: no oblique plane (it follows --entry/--target or the largest safe area of --area)",
+              file=sys.stderr)
+    if args.path_safety is None and args.ct is None and not args.labels and args.area is None:
+        raise ValidationError("nothing to show: give --path-safety, --ct, --labels or --area")
+    out_dir = Path(args.output)
+    paths = {name: out_dir / f"{name}.png" for name in planes}
+    for p in paths.values():
+        io.check_output_path(p, (".png",))
+    safety = load_path_safety(args.path_safety, [args.kind])[args.kind] if args.path_safety else None
+    geometry = area.load_area_safety(args.area) if args.area else None
+    if safety is not None:
+        mpr.palette.thresholds_for(safety.kind, args.safe_threshold, args.unsafe_threshold)
+    grey = None
+    if args.ct is not None:
+        ct = io.load_volume(args.ct)
+        grey = (ct.data, ct.object_from_voxel)
+    label_maps = tuple((v.data, v.object_from_voxel) for v in (io.load_volume(p) for p in args.labels))
+    centre = args.centre or args.target
+    if centre is None:
+        centre = safety.grid.centre_world if safety is not None else (
+            geometry.ellipsoid.centre_world if geometry is not None else None)
+    if centre is None:
+        raise ValidationError("give --centre X,Y,Z (no path-safety volume or area-safety geometry to centre on)")
+    layers = mpr.Layers(grey=grey, labels=label_maps, safety=safety, area=geometry,
+                        trajectory=None if args.entry is None else (args.entry, args.target),
+                        window=args.window or mpr.SOFT_TISSUE_WINDOW, preset=args.preset,
+                        safe_threshold=args.safe_threshold, unsafe_threshold=args.unsafe_threshold)
+    chosen = mpr.standard_planes(centre, args.size, args.pixel)
+    if "oblique" in planes:
+        chosen["oblique"] = (mpr.trajectory_plane(args.entry, args.target, args.size, args.pixel)
+                             if args.entry is not None else mpr.area_plane(geometry, 0, args.size, args.pixel))
+    start = time.perf_counter()
+    images = {name: mpr.render_slice(chosen[name], layers) for name in planes}
+    with io.files.atomic_outputs(list(paths.values())) as temps:
+        for name, tmp in zip(planes, temps):
+            mpr.write_slice(tmp, images[name])
+    print(f"glvol: mpr {', '.join(planes)} ({chosen[planes[0]].width} px, {args.pixel:g} mm) in "
+          f"{time.perf_counter() - start:.1f} s -> {out_dir}", file=sys.stderr)
+    return 0
+
+
+def cmd_view(args):
+    from glvol import io
+    from glvol.access import view
+    from glvol.access.files import SUMMARY, load_path_safety, read_summary
+
+    out_dir = Path(args.output)
+    scene_path, image_path, volume_path = out_dir / "view.toml", out_dir / "view.png", out_dir / "safety.nii.gz"
+    io.check_output_path(scene_path)
+    io.check_output_path(volume_path)
+    if args.render:
+        io.check_output_path(image_path)
+    summary = read_summary(args.path_safety)
+    result = load_path_safety(args.path_safety, [args.kind])[args.kind]  # checks the volume before the render
+    view.palette.thresholds_for(result.kind, args.safe_threshold, args.unsafe_threshold)
+    for path, what in ((args.ct, "--ct"), (args.area, "--area")):
+        if path is not None and not Path(path).is_file():
+            from glvol.errors import GlvolError
+
+            raise GlvolError(f"{what}: file not found: {path}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    radius = args.view_radius or 1.5 * result.grid.radius_mm
+    source = Path(args.path_safety) / summary["kinds"][args.kind]["file"]
+    frame = io.load_volume(source).patient_frame
+    with io.files.atomic_output(volume_path) as tmp:  # nearest ROI values outside the ROI (glvol.access.view)
+        io.save_volume(view.view_volume(result, patient_frame=frame), tmp)
+    view.write_scene(scene_path, safety_path=volume_path, roi_radius_mm=result.grid.radius_mm,
+                     kind=result.kind, centre_world=result.grid.centre_world, ct_path=args.ct, area_path=args.area,
+                     preset=args.preset, opacity=args.opacity or view.OPACITY, view_radius_mm=radius,
+                     width=args.width, height=args.height, safe=args.safe_threshold, unsafe=args.unsafe_threshold,
+                     outside=summary["grid"].get("outside_roi_value", OUTSIDE_ROI))
+    if not args.render:
+        print(f"glvol: view scene -> {scene_path} (render it with glvol render {scene_path} -o view.png; "
+              f"{SUMMARY} from {args.path_safety})", file=sys.stderr)
+        return 0
+    stats = view.render_scene(scene_path, image_path, backend=args.backend)
+    for line in stats["warnings"]:
+        print(f"glvol: warning: {line}", file=sys.stderr)
+    print(f"glvol: view {args.width}x{args.height} in {stats['timings_ms']['total'] / 1000:.1f} s -> {scene_path}, "
+          f"{image_path}", file=sys.stderr)
     return 0

@@ -227,9 +227,9 @@ def test_chunks_are_sized_from_the_measured_rate():
 
 
 def test_each_dispatch_ends_well_under_a_second(glctx):
-    # 0.05 s chunks on a case of a few seconds: after the probe and the first correction no dispatch
-    # runs for a second (20 times the target: the margin for a machine other processes load unevenly;
-    # measured alone: 0.03-0.08 s each).
+    # 2 ms chunks on a case of 20-50 ms (on a quiet machine; seconds under load): after the probe and
+    # the first correction no dispatch runs for a second (500 times the target: the margin for a
+    # machine other processes load unevenly; measured: 24-34 chunks of at most 13 ms).
     case = two_blockers()
     durations = []
     with gpu.PathSafetyKernel(case, glctx) as kernel:
@@ -240,7 +240,7 @@ def test_each_dispatch_ends_well_under_a_second(glctx):
             return durations[-1]
 
         kernel._run = timed
-        kernel.grid_sums(case.grid, "svv", chunk_seconds=0.05)
+        kernel.grid_sums(case.grid, "svv", chunk_seconds=0.002)
     assert len(durations) > 3
     assert max(durations[2:]) < 1.0, durations
 
@@ -319,15 +319,18 @@ def test_the_fast_method_keeps_the_classes_and_computes_fewer_voxels(glctx):
     # interpolated in cells whose corners agree. Tolerance: 1 % of the classes (the bound).
     # On a grid this small (25³, shadows of three blockers everywhere) most voxels lie next to a class
     # boundary, so it computes most of them (the refined share falls as 1/n: docs/access.md).
+    # (cluster_mm=0, skip_empty=False, svv_band=0: the coarse-to-fine method alone; the fast method's
+    # other parts are tested in tests/test_access_fast.py)
     case = refinement_case()
     brute = gpu.path_safety(case, "svv", glctx=glctx)
     report = refine.RefinementReport()
-    fast = refine.path_safety_fast(case, "svv", coarse_stride=4, glctx=glctx, report=report)
+    alone = dict(cluster_mm=0.0, skip_empty=False, svv_band=0.0)
+    fast = refine.path_safety_fast(case, "svv", coarse_stride=4, glctx=glctx, report=report, **alone)
     roi = brute["svv"].in_roi
     assert np.array_equal(fast["svv"].in_roi, roi)
     changed = classes.svv_classes(fast["svv"].values[roi]) != classes.svv_classes(brute["svv"].values[roi])
     assert changed.mean() <= 0.01
     assert report.exact_share < 1.0
-    exact = refine.path_safety_fast(case, "svv", coarse_stride=1, glctx=glctx)  # list mode = grid mode, bit for bit
+    exact = refine.path_safety_fast(case, "svv", coarse_stride=1, glctx=glctx, **alone)  # every voxel: the brute force
     for name in brute:
         np.testing.assert_array_equal(exact[name].values, brute[name].values)

@@ -14,15 +14,20 @@
 // Only the samples that can read nonzero are taken: b within one voxel of its grid ([-1, size]), I_T
 // inside target_box_lo .. target_box_hi (the same sums as over every k, less the zeros).
 //
+// With ACCESS_SKIP_EMPTY (the fast method) both loops jump over samples that read 0 for certain
+// (access/skip.glsl): the same sums, fewer iterations.
+//
 // Uniforms: step_mm (gamma), svv_epsilon (eps of Eq. 6.2), self_skip_mm, clear_target,
 // target_box_lo, target_box_hi (voxel coordinates of the target grid outside which I_T = 0), and
-// those of access/fields.glsl. Defines: those of access/kinds.glsl.
+// those of access/fields.glsl and access/skip.glsl. Defines: those of access/kinds.glsl,
+// ACCESS_SKIP_EMPTY (default 0).
 #ifndef GLVOL_ACCESS_RAY_GLSL
 #define GLVOL_ACCESS_RAY_GLSL
 
 #include "access/kinds.glsl"
 #include "access/fields.glsl"
 #include "access/elements.glsl"
+#include "access/skip.glsl"
 
 uniform float step_mm;
 uniform float svv_epsilon;
@@ -92,6 +97,10 @@ bool cast_ray(SurfaceElement e, vec3 x1_world, out RayValues ray)
     bool hidden = false;  // (no return inside a loop: a driver once lost the later rays of the invocation)
     for (int k = kt.x; k < kt.y; ++k) {
         float s = (float(k) + 0.5) * l;
+#if ACCESS_SKIP_EMPTY
+        int zeros = zero_samples(occupancy_free, occupancy_free_voxel_mm, t_line, s, l);
+        if (zeros > 0) { k += zeros - 1; continue; }  // I_T = 0 there: nothing to count or to hide
+#endif
         if (!target_at(t_line, s)) continue;
         // the line from x1 through x0 goes on into T (x0 not in dT-), or T lies between x0 and x1 (not in dT+)
         hidden = s < -self_skip_mm || (front && s > self_skip_mm);
@@ -116,10 +125,22 @@ bool cast_ray(SurfaceElement e, vec3 x1_world, out RayValues ray)
 #if ACCESS_VISIBILITY_ONLY
     float visible_limit = svv_epsilon / l;  // a front ray with b_sum >= this is blocked (Eq. 6.2)
 #endif
+#if ACCESS_SKIP_EMPTY
+    bool after_zero = true;  // the free radius is looked up only after a sample that read 0
+#endif
     for (int k = kb.x; k < kb.y; ++k) {
         float s = (float(k) + 0.5) * l;
+#if ACCESS_SKIP_EMPTY
+        if (after_zero) {
+            int zeros = zero_samples(blocking_free, blocking_free_voxel_mm, b_line, s, l);
+            if (zeros > 0) { k += zeros - 1; continue; }  // b = 0 there: every sum stays as it is
+        }
+#endif
         if (cut && k >= kt.x && k < kt.y && target_at(t_line, s)) continue;
         float b = blocking_at(b_line, s);
+#if ACCESS_SKIP_EMPTY
+        after_zero = b == 0.0;
+#endif
         b_sum += b;
 #if ACCESS_BVV
         bvv_sum += b * bvv_weight(k, n);

@@ -16,13 +16,27 @@ level, TOML), ``label_names``, ``presets``, ``grid_input`` (one input grid), ``b
 ``target`` (mask, surface elements, centroid), ``lesions`` (synthetic and dataset lesions),
 ``grid`` (output grid, ROI), ``case`` (everything a kernel reads), ``kinds`` (SVV, ISBV, IVBV,
 BVV), ``result`` (a path-safety volume), ``reference`` (the float64 numpy reference), ``gpu`` (the
-brute-force kernel of Algorithm 4, ``glsl/access/``), ``chunks`` (its dispatches), ``refine`` (the
-fast method: coarse-to-fine near class boundaries), ``classes`` (safe / medium / unsafe).
+brute-force kernel of Algorithm 4, ``glsl/access/``), ``chunks`` (its dispatches), ``fast`` (the
+fast method: clustered target elements, empty-space skipping from ``empty``, an exact pass near
+the class thresholds), ``refine`` (its optional coarse-to-fine output), ``classes`` (safe /
+medium / unsafe).
 
 >>> values = access.gpu.path_safety(case)                                       # doctest: +SKIP
->>> fast = access.refine.path_safety_fast(case, "svv")                           # doctest: +SKIP
+>>> fast = access.fast.path_safety_fast(case, "svv")                             # doctest: +SKIP
+
+Built on path safety (6.2.3, 6.2.4, 6.5.1, Table 6.2): ``area`` (the area-safety geometry: PCA
+ellipsoid, extrusion, safe clusters, PLY), ``trajectory`` (a needle's scores), ``mpr`` (2D slices
+with thick area-safety lines), ``view`` (the 3D view as a scene file), ``palette`` (their colours),
+``respiration`` (breathing phases), ``files`` (reading path-safety folders back).
+
+>>> geometry = access.area_safety(lesion.target, access.path_safety_criterion(values["svv"]))  # doctest: +SKIP
+>>> access.trajectory_score(entry, target, values, geometry).area_safety_percent         # doctest: +SKIP
 """
-from . import classes, gpu, reference, refine
+from . import area, classes, fast, files, gpu, mpr, palette, reference, refine, respiration, trajectory, view
+from .area import AreaSafety, area_safety, blocking_criterion, load_area_safety, path_safety_criterion
+from .files import load_path_safety
+from .respiration import Breathing, path_safety_breathing
+from .trajectory import TrajectoryScore, trajectory_score
 from .blocker import Blocker, blocker_from_labels, blocker_from_map, blocker_from_mask
 from .blocking import BlockingField, blocking_field
 from .case import SVV_EPSILON, AccessCase, prepare
@@ -38,7 +52,10 @@ from .result import PathSafety
 from .target import SurfaceElements, Target, target_from_labels, target_from_mask
 
 __all__ = [
-    "classes", "gpu", "reference", "refine", "Blocker", "blocker_from_labels", "blocker_from_map", "blocker_from_mask",
+    "classes", "fast", "gpu", "reference", "refine", "area", "files", "mpr", "palette", "respiration", "trajectory", "view",
+    "AreaSafety", "area_safety", "blocking_criterion", "load_area_safety", "path_safety_criterion", "load_path_safety",
+    "Breathing", "path_safety_breathing", "TrajectoryScore", "trajectory_score",
+    "Blocker", "blocker_from_labels", "blocker_from_map", "blocker_from_mask",
     "BlockingField", "blocking_field", "SVV_EPSILON", "AccessCase", "prepare", "OutputGrid", "output_grid",
     "KINDS", "ValueKind", "kind_of", "aal_names", "cgal_liver_names", "totalsegmentator_names",
     "Lesion", "cgal_lesion_target", "label_region", "mni_brain_tumor", "synthetic_lesion", "threshold_region",

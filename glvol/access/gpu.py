@@ -31,6 +31,12 @@ writes nothing).
 On Mesa's llvmpipe, which ends an invocation's loops after 65,535 iterations in all, the chunks also
 cap the elements per dispatch (glvol.access.chunks, "Loop limit").
 
+**Empty-space skipping** (``skip_empty=True``; the fast method, glvol.access.fast): the rays jump over
+samples that read b = 0 or o = 0 for certain (free-radius textures of glvol.access.empty,
+glsl/access/skip.glsl), which leaves every sum as it is to the bit; off by default, so that
+:func:`path_safety` is Algorithm 4 as the thesis writes it, the baseline the fast method is measured
+against. Both modes (grid, voxel list) run through one chunk loop (``PathSafetyKernel._accumulate``).
+
 **Accuracy against the float64 reference** (tests/test_access_gpu.py): the same samples in float32
 with the driver's trilinear filtering; measured on llvmpipe, every kind within 1.1e-6 of its largest
 value. Where they can differ more: a ray whose B lies within round-off of ε may fall on the other side
@@ -50,6 +56,7 @@ from ..errors import DeviceLimitError
 from ..gl import layout
 from ..gl.context import SOFTWARE_RENDERERS
 from ..gl.uniforms import mat4_uniform, set_uniforms
+from . import empty
 from .case import AccessCase
 from .chunks import CHUNK_SECONDS, SOFTWARE_LOOP_LIMIT, Chunk, ChunkSchedule, element_caps, ray_iterations, unit_samples
 from .grid import OutputGrid
@@ -77,12 +84,15 @@ def _ceil_div(a: int, b: int) -> int:
     return -(-int(a) // int(b))
 
 
-def specialization(kinds, voxel_list: bool = False) -> dict:
-    """The defines of a program computing ``kinds`` (names), in grid or voxel-list mode."""
+def specialization(kinds, voxel_list: bool = False, skip_empty: bool = False) -> dict:
+    """The defines of a program computing ``kinds`` (names), in grid or voxel-list mode, with or without
+    empty-space skipping (glsl/access/skip.glsl)."""
     names = [k.name for k in kinds_of(kinds)]
     defines = {KIND_DEFINES[name]: 1 for name in names}
     if voxel_list:
         defines["ACCESS_VOXEL_LIST"] = 1
+    if skip_empty:
+        defines["ACCESS_SKIP_EMPTY"] = 1
     return defines
 
 
@@ -144,12 +154,16 @@ class PathSafetyKernel:
     case : AccessCase
     glctx : glvol.gl.context.GLContext, optional
         Default :func:`glvol.gl.context.shared_context`.
+    elements : glvol.access.target.SurfaceElements, optional
+        The surface elements the rays start from (default the target's own; the fast method passes
+        clustered ones, glvol.access.fast).
 
     ==================  ==================================================================
     method              what
     ==================  ==================================================================
     ``grid_sums``       the sums of every ROI voxel of a grid (Algorithm 4, 8³ work groups)
-    ``list_sums``       the sums of listed voxels of a grid (the refinement's voxels)
+    ``list_sums``       the sums of listed voxels of a grid (the refinement's and the exact pass's)
+    ``free_textures``   the free-radius textures of empty-space skipping (made on first use)
     ``source``          the final GLSL of one specialization
     ``release``         free the GL objects (also on KeyboardInterrupt, via ``with``)
     ==================  ==================================================================
@@ -160,7 +174,7 @@ class PathSafetyKernel:
         A field exceeds GL_MAX_3D_TEXTURE_SIZE.
     """
 
-    def __init__(self, case: AccessCase, glctx=None):
+    def __init__(self, case: AccessCase, glctx=None, elements=None):
         validation.instance(case, "case", AccessCase, "build one with glvol.access.prepare")
         if glctx is None:
             from ..gl.context import shared_context
@@ -168,7 +182,11 @@ class PathSafetyKernel:
             glctx = shared_context()
         self.case = case
         self.glctx = glctx
+        self.surface = case.target.surface if elements is None else elements
         self._objects = []
+        self._free = None
+        #: Shares of voxels of b and of o with a positive free radius, once the skipping textures exist.
+        self.free_shares = None
         glctx.make_current()
         limit = glctx.max_3d_texture_size
         for name, data in (("blocking field", case.blocking.b), ("target occupancy", case.target.occupancy)):
@@ -179,7 +197,7 @@ class PathSafetyKernel:
             self.blocking = self._texture(case.blocking.b)
             self.occupancy = self._texture(case.target.occupancy)
             self.sampler = self._keep(glctx.ctx.sampler(filter=self._linear(), border_color=(0.0, 0.0, 0.0, 0.0)))
-            packed = case.target.surface.packed()
+            packed = self.surface.packed()
             self.elements = self._keep(glctx.ctx.buffer(np.ascontiguousarray(packed).view(layout.SURFACE_ELEMENT).tobytes()))
             self.element_count = len(packed)
             self.sums_capacity = max(1, min(MAX_SUMS_BYTES, glctx.max_ssbo_size) // layout.ACCESS_SUMS.itemsize)
@@ -212,6 +230,7 @@ class PathSafetyKernel:
         for obj in self._objects:
             obj.release()
         self._objects = []
+        self._free = None
 
     def __enter__(self):
         return self
@@ -222,13 +241,29 @@ class PathSafetyKernel:
 
     # ---- programs --------------------------------------------------------------------------
 
-    def source(self, kinds=None, voxel_list: bool = False) -> str:
+    def source(self, kinds=None, voxel_list: bool = False, skip_empty: bool = False) -> str:
         """The final GLSL of the kernel computing ``kinds`` (default all four)."""
-        return self.glctx.programs.compute(KERNEL, specialization(kinds, voxel_list))[1].text
+        return self.glctx.programs.compute(KERNEL, specialization(kinds, voxel_list, skip_empty))[1].text
 
-    def _program(self, kinds, voxel_list: bool):
-        program = self.glctx.programs.compute(KERNEL, specialization(kinds, voxel_list))[0]
+    def free_textures(self):
+        """The free-radius textures of b and o (glvol.access.empty), made on first use."""
+        if self._free is None:
+            case = self.case
+            fields = ((case.blocking.b, case.blocking.world_from_voxel),
+                      (case.target.occupancy, case.target.world_from_voxel))
+            radii = [empty.free_radius(data, m) for data, m in fields]
+            self._free = tuple(self._texture(r) for r in radii)
+            self.free_shares = tuple(empty.empty_share(r) for r in radii)
+        return self._free
+
+    def _program(self, kinds, voxel_list: bool, skip_empty: bool = False):
+        program = self.glctx.programs.compute(KERNEL, specialization(kinds, voxel_list, skip_empty))[0]
         case = self.case
+        if skip_empty:
+            set_uniforms(program, {
+                "blocking_free_voxel_mm": empty.axis_bound_mm(case.blocking.world_from_voxel),
+                "occupancy_free_voxel_mm": empty.axis_bound_mm(case.target.world_from_voxel),
+            })
         lo, hi = case.target.inner_box_voxel()
         set_uniforms(program, {
             "blockingVoxelFromWorld": mat4_uniform(case.blocking.voxel_from_world),
@@ -243,7 +278,11 @@ class PathSafetyKernel:
         })
         return program
 
-    def _bind(self) -> None:
+    def _bind(self, skip_empty: bool = False) -> None:
+        if skip_empty:
+            blocking_free, occupancy_free = self.free_textures()
+            blocking_free.use(location=layout.UNITS["UNIT_ACCESS_BLOCKING_FREE"])
+            occupancy_free.use(location=layout.UNITS["UNIT_ACCESS_OCCUPANCY_FREE"])
         self.blocking.use(location=layout.UNITS["UNIT_ACCESS_BLOCKING"])
         self.occupancy.use(location=layout.UNITS["UNIT_ACCESS_OCCUPANCY"])
         self.sampler.use(location=layout.UNITS["UNIT_ACCESS_BLOCKING"])
@@ -283,7 +322,7 @@ class PathSafetyKernel:
         if self.loop_limit is not None and len(x):
             from scipy.spatial import cKDTree
 
-            nearest = cKDTree(case.target.surface.points_world).query(x)[0]
+            nearest = cKDTree(self.surface.points_world).query(x)[0]
             longest = np.zeros(unit_count)
             np.maximum.at(longest, units, distance + case.target.radius_mm())
             shortest = np.full(unit_count, np.inf)
@@ -298,8 +337,36 @@ class PathSafetyKernel:
 
     # ---- the two modes ---------------------------------------------------------------------
 
+    def _accumulate(self, program, schedule: ChunkSchedule, layout_of, store, progress, description: str,
+                    on_chunk, stats) -> None:
+        """The one chunk loop of both modes (Algorithm 4 cut into dispatches, glvol.access.chunks).
+
+        For every chunk of ``schedule``: ``layout_of(chunk)`` gives (slots, uniforms, work groups); its
+        sums (``slots`` records) are cleared before its first element range, the dispatch runs and is
+        timed, and after its last range ``store(chunk, sums)`` takes them. Between chunks the bar
+        advances, ``on_chunk`` is called and a KeyboardInterrupt goes on (the dispatch in flight has
+        finished); ``stats`` gets what ran either way.
+        """
+        bar = _Progress(schedule.total_samples, progress, description)
+        try:
+            for chunk in schedule:
+                slots, uniforms, groups = layout_of(chunk)
+                if chunk.element_begin == 0:
+                    self.sums.clear(size=slots * layout.ACCESS_SUMS.itemsize)
+                schedule.measured(chunk, self._run(program, chunk, uniforms, groups))
+                if chunk.last_of_units:
+                    store(chunk, self._read_sums(slots))
+                bar.update(chunk.samples)
+                if on_chunk is not None:
+                    on_chunk(chunk)
+        finally:
+            bar.close()
+            if stats is not None:
+                stats.add(schedule)
+
     def grid_sums(self, grid: OutputGrid, kinds=None, *, chunk_seconds: float = CHUNK_SECONDS, progress=None,
-                  on_chunk=None, seconds_per_sample: float = None, stats: RunStats = None) -> dict:
+                  on_chunk=None, seconds_per_sample: float = None, stats: RunStats = None,
+                  skip_empty: bool = False) -> dict:
         """Algorithm 4 over every ROI voxel of ``grid``: the sums, float64, per AccessSums field.
 
         Parameters
@@ -317,6 +384,9 @@ class PathSafetyKernel:
             The device's rate, when known (default: measured).
         stats : RunStats, optional
             Filled with what the run did.
+        skip_empty : bool, default False
+            Jump over samples that read 0 (glsl/access/skip.glsl): the same sums, fewer loop iterations.
+            False is Algorithm 4 as the thesis writes it.
 
         Returns
         -------
@@ -325,9 +395,9 @@ class PathSafetyKernel:
         """
         validation.instance(grid, "grid", OutputGrid, "build one with glvol.access.output_grid")
         self.glctx.make_current()
-        program = self._program(kinds, voxel_list=False)
+        program = self._program(kinds, voxel_list=False, skip_empty=skip_empty)
         self._grid_uniforms(program, grid)
-        self._bind()
+        self._bind(skip_empty)
         nx, ny, nz = grid.shape
         plane = ny * nz
         roi = np.flatnonzero(_gpu_roi(grid).reshape(-1))
@@ -338,31 +408,26 @@ class PathSafetyKernel:
                                    f"({self.sums_capacity} voxels); raise the output spacing")
         out = {name: np.zeros(grid.shape) for name in layout.ACCESS_SUMS.names}
         group = layout.WORK_GROUPS["ACCESS_GROUP_SIZE"]
-        bar = _Progress(schedule.total_samples, progress, "path safety")
-        try:
-            for chunk in schedule:
-                i0, i1 = chunk.unit_begin, chunk.unit_end
-                if chunk.element_begin == 0:
-                    self.sums.clear(size=(i1 - i0) * plane * layout.ACCESS_SUMS.itemsize)
-                g0 = i0 // group
-                uniforms = {"group_offset": (0, 0, g0), "slab_first_i": i0, "slab_end_i": i1}  # i along z
-                groups = (_ceil_div(nz, group), _ceil_div(ny, group), _ceil_div(i1 - g0 * group, group))
-                schedule.measured(chunk, self._run(program, chunk, uniforms, groups))
-                if chunk.last_of_units:
-                    sums = self._read_sums((i1 - i0) * plane).reshape(i1 - i0, ny, nz)
-                    for name in out:
-                        out[name][i0:i1] = sums[name]
-                bar.update(chunk.samples)
-                if on_chunk is not None:
-                    on_chunk(chunk)
-        finally:
-            bar.close()
-            if stats is not None:
-                stats.add(schedule)
+
+        def layout_of(chunk):  # a slab of i-layers; i runs along the invocations' z
+            i0, i1 = chunk.unit_begin, chunk.unit_end
+            g0 = i0 // group
+            uniforms = {"group_offset": (0, 0, g0), "slab_first_i": i0, "slab_end_i": i1}
+            groups = (_ceil_div(nz, group), _ceil_div(ny, group), _ceil_div(i1 - g0 * group, group))
+            return (i1 - i0) * plane, uniforms, groups
+
+        def store(chunk, sums):
+            i0, i1 = chunk.unit_begin, chunk.unit_end
+            sums = sums.reshape(i1 - i0, ny, nz)
+            for name in out:
+                out[name][i0:i1] = sums[name]
+
+        self._accumulate(program, schedule, layout_of, store, progress, "path safety", on_chunk, stats)
         return out
 
     def list_sums(self, grid: OutputGrid, voxels, kinds=None, *, chunk_seconds: float = CHUNK_SECONDS,
-                  progress=None, on_chunk=None, seconds_per_sample: float = None, stats: RunStats = None) -> dict:
+                  progress=None, on_chunk=None, seconds_per_sample: float = None, stats: RunStats = None,
+                  skip_empty: bool = False) -> dict:
         """The sums of listed voxels of ``grid`` (C-order flat indices, in the ROI), float64, (len(voxels),)
         per AccessSums field; the same kernel in voxel-list mode (parameters as :meth:`grid_sums`)."""
         validation.instance(grid, "grid", OutputGrid, "build one with glvol.access.output_grid")
@@ -371,37 +436,32 @@ class PathSafetyKernel:
         if len(voxels) == 0:
             return out
         self.glctx.make_current()
-        program = self._program(kinds, voxel_list=True)
+        program = self._program(kinds, voxel_list=True, skip_empty=skip_empty)
         set_uniforms(program, {"output_shape": tuple(int(n) for n in grid.shape),
                                "worldFromOutputVoxel": mat4_uniform(grid.world_from_voxel)})
         listed = self.glctx.ctx.buffer(voxels.astype(np.uint32).tobytes())
         try:
-            self._bind()
+            self._bind(skip_empty)
             listed.bind_to_storage_buffer(layout.BINDINGS["BINDING_ACCESS_VOXELS"])
             group = layout.WORK_GROUPS["ACCESS_LIST_GROUP_SIZE"]
             units = np.arange(len(voxels)) // group  # a unit: one work group's voxels
             unit_count = _ceil_div(len(voxels), group)
             schedule = self._schedule(grid, voxels, units, unit_count, kinds, chunk_seconds,
                                       max(1, self.sums_capacity // group), seconds_per_sample)
-            bar = _Progress(schedule.total_samples, progress, "path safety (refinement)")
-            try:
-                for chunk in schedule:
-                    q0, q1 = chunk.unit_begin * group, min(chunk.unit_end * group, len(voxels))
-                    if chunk.element_begin == 0:
-                        self.sums.clear(size=(q1 - q0) * layout.ACCESS_SUMS.itemsize)
-                    uniforms = {"list_begin": q0, "list_count": q1 - q0}
-                    schedule.measured(chunk, self._run(program, chunk, uniforms, (_ceil_div(q1 - q0, group), 1, 1)))
-                    if chunk.last_of_units:
-                        sums = self._read_sums(q1 - q0)
-                        for name in out:
-                            out[name][q0:q1] = sums[name]
-                    bar.update(chunk.samples)
-                    if on_chunk is not None:
-                        on_chunk(chunk)
-            finally:
-                bar.close()
-                if stats is not None:
-                    stats.add(schedule)
+
+            def span(chunk):
+                return chunk.unit_begin * group, min(chunk.unit_end * group, len(voxels))
+
+            def layout_of(chunk):
+                q0, q1 = span(chunk)
+                return q1 - q0, {"list_begin": q0, "list_count": q1 - q0}, (_ceil_div(q1 - q0, group), 1, 1)
+
+            def store(chunk, sums):
+                q0, q1 = span(chunk)
+                for name in out:
+                    out[name][q0:q1] = sums[name]
+
+            self._accumulate(program, schedule, layout_of, store, progress, "path safety (refinement)", on_chunk, stats)
         finally:
             listed.release()
         return out
@@ -431,7 +491,7 @@ def finished(sums: dict, kinds, roi: np.ndarray, grid: OutputGrid) -> dict:
 
 
 def path_safety(case: AccessCase, kinds=None, *, glctx=None, chunk_seconds: float = CHUNK_SECONDS, progress=None,
-                on_chunk=None, stats: RunStats = None) -> dict:
+                on_chunk=None, stats: RunStats = None, skip_empty: bool = False) -> dict:
     """Every requested value kind on the case's output grid by the GPU brute force (Algorithm 4).
 
     The same results as :func:`glvol.access.reference.path_safety` (NaN outside the ROI sphere), to
@@ -451,6 +511,9 @@ def path_safety(case: AccessCase, kinds=None, *, glctx=None, chunk_seconds: floa
         Called after every chunk.
     stats : RunStats, optional
         Filled with the chunks, their time and the measured rate.
+    skip_empty : bool, default False
+        Jump over the samples that read 0 (glsl/access/skip.glsl; the same values to the bit). False:
+        Algorithm 4 as the thesis writes it, the baseline of the fast method.
 
     Returns
     -------
@@ -465,5 +528,5 @@ def path_safety(case: AccessCase, kinds=None, *, glctx=None, chunk_seconds: floa
     wanted = kinds_of(kinds)
     with PathSafetyKernel(case, glctx) as kernel:
         sums = kernel.grid_sums(case.grid, [k.name for k in wanted], chunk_seconds=chunk_seconds, progress=progress,
-                                on_chunk=on_chunk, stats=stats)
+                                on_chunk=on_chunk, stats=stats, skip_empty=skip_empty)
     return finished(sums, [k.name for k in wanted], case.grid.in_roi(), case.grid)

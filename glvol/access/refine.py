@@ -1,4 +1,6 @@
-"""The fast path-safety method: coarse-to-fine output, exact only near class boundaries.
+"""Coarse-to-fine output, exact only near class boundaries: the first fast path-safety method, now an
+option (``coarse_stride``) of the fast method of glvol.access.fast, which calls :func:`coarse_to_fine`
+with its own kernel (clustered elements, empty-space skipping).
 
 The brute force (Algorithm 4, glvol.access.gpu) spends the same rays on every output voxel, yet a
 path-safety volume is smooth almost everywhere: its values change quickly only across the shadow
@@ -39,11 +41,9 @@ from .. import validation
 from ..errors import ValidationError
 from ..gl import layout
 from .case import AccessCase
-from .chunks import CHUNK_SECONDS
 from .classes import svv_classes
-from .gpu import PathSafetyKernel, RunStats, finished
+from .gpu import PathSafetyKernel
 from .grid import OutputGrid
-from .kinds import kinds_of
 from .reference import finish
 
 #: Default side of the coarse cells, output voxels (a power of two).
@@ -74,11 +74,37 @@ class RefinementReport:
         Output voxels in the ROI.
     levels : list of dict
         Per stride: ``stride``, ``cells``, ``refined`` (cells), ``exact`` (points computed).
+    elements, cluster_elements : int
+        The target's surface elements, and the clustered elements the approximate pass cast to
+        (glvol.access.fast; equal when it did not cluster).
+    cluster_mm : float
+        The cluster cell used (0: none).
+    svv_band : float
+        The SVV band around the class thresholds that was recomputed exactly, points.
+    skip_empty : bool
+        Whether the rays skipped empty space.
+    band_voxels, near_voxels : int
+        ROI voxels recomputed with the target's own elements: SVV within ``svv_band`` of a class
+        threshold, and within ``near_mm`` of the target's surface.
+    fallbacks : list of str
+        Every part of the method that was not applied, and why (also issued as
+        :class:`glvol.access.fast.FastMethodWarning`).
+    seconds : dict
+        Time per stage (``approximate``, ``exact``), s.
     """
 
     exact_voxels: int = 0
     roi_voxels: int = 0
     levels: list = field(default_factory=list)
+    elements: int = 0
+    cluster_elements: int = 0
+    cluster_mm: float = 0.0
+    svv_band: float = 0.0
+    skip_empty: bool = False
+    band_voxels: int = 0
+    near_voxels: int = 0
+    fallbacks: list = field(default_factory=list)
+    seconds: dict = field(default_factory=dict)
 
     @property
     def exact_share(self) -> float:
@@ -167,70 +193,57 @@ def _refine_mask(values: dict, scales: dict, svv_spread: float, relative_spread:
     return refine
 
 
-def path_safety_fast(case: AccessCase, kinds=None, *, coarse_stride: int = COARSE_STRIDE, svv_spread: float = SVV_SPREAD,
-                     relative_spread: float = RELATIVE_SPREAD, glctx=None, chunk_seconds: float = CHUNK_SECONDS,
-                     progress=None, on_chunk=None, stats: RunStats = None, report: RefinementReport = None) -> dict:
-    """Path safety by coarse-to-fine refinement near class boundaries (module docstring).
+def coarse_to_fine(case: AccessCase, kernel: PathSafetyKernel, names, stride: int, svv_spread: float,
+                   relative_spread: float, run_options: dict, report: RefinementReport) -> dict:
+    """Steps 1-2 of the module docstring with ``kernel`` (its elements, its options in ``run_options``,
+    passed to :meth:`PathSafetyKernel.list_sums`): the sums on the case's grid, float64, per AccessSums
+    field (zero outside the ROI); ``report`` gets the exact points and the levels."""
+    roi = case.grid.in_roi()
+    report.roi_voxels = int(roi.sum())
+    lattice = _Lattice(case, kernel, names, stride, run_options)
+    n = lattice.n
+    if stride == 1:  # nothing to interpolate: every ROI voxel exactly
+        report.exact_voxels = lattice.compute(np.argwhere(roi))
+    else:
+        axes = [np.arange(0, s - 1, stride) for s in lattice.shape]
+        cells = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        cells = cells[lattice.meets_roi(cells, stride)]
+        exact = lattice.compute((cells[:, None, :] + stride * _CORNERS[None]).reshape(-1, 3))
+        scales = {name: float(np.max(np.abs(v))) for name, v in lattice.corner_values(cells, stride).items()}
+        report.levels.append({"stride": stride, "cells": 0, "refined": 0, "exact": exact})
+        side = stride
+        while side > 1 and len(cells):
+            refine = _refine_mask(lattice.corner_values(cells, side), scales, svv_spread, relative_spread)
+            half = side // 2
+            refined = cells[refine]
+            points = (refined[:, None, :] + _cube_offsets(side, half)[None]).reshape(-1, 3)
+            exact = lattice.compute(points)
+            lattice.fill(cells[~refine], side)
+            report.levels.append({"stride": side, "cells": int(len(cells)), "refined": int(refine.sum()),
+                                  "exact": exact})
+            children = (refined[:, None, :] + half * _CORNERS[None]).reshape(-1, 3)
+            cells = children[lattice.meets_roi(children, half)] if len(children) else children
+            side = half
+        report.exact_voxels = int(lattice.exact.sum())
+    sums = {name: np.ascontiguousarray(lattice.sums[name][:n[0], :n[1], :n[2]]) for name in _SUMS}
+    missing = roi & ~lattice.filled[:n[0], :n[1], :n[2]]
+    if missing.any():  # cannot happen: every ROI voxel lies in a cell that meets the ROI
+        raise AssertionError(f"fast path safety left {int(missing.sum())} ROI voxels unset")
+    return sums
 
-    Parameters
-    ----------
-    case : AccessCase
-    kinds : str or sequence of str, optional
-        Default all four. Without SVV no class test refines (only the spreads).
-    coarse_stride : int, default 4
-        Side of the coarse cells in output voxels, a power of two (1: the brute force).
-    svv_spread : float, default 25
-        Percentage points.
-    relative_spread : float, default 0.25
-    glctx, chunk_seconds, progress, on_chunk, stats
-        As :func:`glvol.access.gpu.path_safety`.
-    report : RefinementReport, optional
-        Filled with the exact share and the refinement per stride.
 
-    Returns
-    -------
-    dict str -> PathSafety
-        On the case's grid, NaN outside the ROI sphere.
-    """
-    validation.instance(case, "case", AccessCase, "build one with glvol.access.prepare")
+def check_stride(coarse_stride) -> int:
+    """``coarse_stride`` validated: an integer >= 1, a power of two."""
     stride = validation.integer(coarse_stride, "coarse_stride", lo=1)
     if stride & (stride - 1):
         raise ValidationError(f"coarse_stride must be a power of two, got {stride}")
-    svv_spread = validation.number(svv_spread, "svv_spread", lo=0.0, unit="%")
-    relative_spread = validation.number(relative_spread, "relative_spread", lo=0.0)
-    names = [k.name for k in kinds_of(kinds)]
-    report = RefinementReport() if report is None else report
-    roi = case.grid.in_roi()
-    report.roi_voxels = int(roi.sum())
-    run_options = dict(chunk_seconds=chunk_seconds, progress=progress, on_chunk=on_chunk, stats=stats)
-    with PathSafetyKernel(case, glctx) as kernel:
-        lattice = _Lattice(case, kernel, names, stride, run_options)
-        n = lattice.n
-        if stride == 1:  # nothing to interpolate: every ROI voxel exactly
-            report.exact_voxels = lattice.compute(np.argwhere(roi))
-        else:
-            axes = [np.arange(0, s - 1, stride) for s in lattice.shape]
-            cells = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-            cells = cells[lattice.meets_roi(cells, stride)]
-            exact = lattice.compute((cells[:, None, :] + stride * _CORNERS[None]).reshape(-1, 3))
-            scales = {name: float(np.max(np.abs(v))) for name, v in lattice.corner_values(cells, stride).items()}
-            report.levels.append({"stride": stride, "cells": 0, "refined": 0, "exact": exact})
-            side = stride
-            while side > 1 and len(cells):
-                refine = _refine_mask(lattice.corner_values(cells, side), scales, svv_spread, relative_spread)
-                half = side // 2
-                refined = cells[refine]
-                points = (refined[:, None, :] + _cube_offsets(side, half)[None]).reshape(-1, 3)
-                exact = lattice.compute(points)
-                lattice.fill(cells[~refine], side)
-                report.levels.append({"stride": side, "cells": int(len(cells)), "refined": int(refine.sum()),
-                                      "exact": exact})
-                children = (refined[:, None, :] + half * _CORNERS[None]).reshape(-1, 3)
-                cells = children[lattice.meets_roi(children, half)] if len(children) else children
-                side = half
-            report.exact_voxels = int(lattice.exact.sum())
-        sums = {name: lattice.sums[name][:n[0], :n[1], :n[2]] for name in _SUMS}
-        missing = roi & ~lattice.filled[:n[0], :n[1], :n[2]]
-        if missing.any():  # cannot happen: every ROI voxel lies in a cell that meets the ROI
-            raise AssertionError(f"fast path safety left {int(missing.sum())} ROI voxels unset")
-    return finished(sums, names, roi, case.grid)
+    return stride
+
+
+def path_safety_fast(case: AccessCase, kinds=None, *, coarse_stride: int = 1, **options) -> dict:
+    """The fast path-safety method (:func:`glvol.access.fast.path_safety_fast`; this name is kept for
+    the callers of the coarse-to-fine method it grew from: with ``cluster_mm=0, skip_empty=False,
+    svv_band=0`` it is that method alone, and with ``coarse_stride=1`` besides, the brute force)."""
+    from .fast import path_safety_fast as fast
+
+    return fast(case, kinds, coarse_stride=coarse_stride, **options)

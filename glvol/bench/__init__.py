@@ -30,6 +30,9 @@ BENCHMARKS = {
     "gallery": ("glvol.bench.gallery", "TF galleries (thesis 8.2): build time split into analysis and rendering; "
                 "thumbnail accuracy vs time (size, step factor); best thumbnail / combination vs presets vs random "
                 "TFs against hand-built reference renders"),
+    "access": ("glvol.bench.access", "path safety (thesis 6.3): brute-force kernel vs fast method vs numpy reference "
+               "against target size and output grid; accuracy against time for step, spacing, margin and the fast "
+               "method's knobs; the chest-CT liver case's path-safety stage"),
     "multivolume": ("glvol.bench.multivolume", "thesis scenes C1-C8, S1-S3: fragment lists vs depth peeling; "
                     "scaling with volumes and depth; accuracy vs time"),
 }

@@ -59,6 +59,8 @@ UNITS = {
     "IMAGE_UNIT_ADAPTIVE_UNRESOLVED": 7,  # adaptive reconstruction: 1 where no complete cell covers the pixel
     "UNIT_ACCESS_BLOCKING": 0,  # path safety: R32F 3D texture of the blocking value b (glsl/access/fields.glsl)
     "UNIT_ACCESS_OCCUPANCY": 1,  # path safety: R32F 3D texture of the target occupancy o
+    "UNIT_ACCESS_BLOCKING_FREE": 2,  # path safety, empty-space skipping: free radius (mm) of b (glsl/access/skip.glsl)
+    "UNIT_ACCESS_OCCUPANCY_FREE": 3,  # path safety, empty-space skipping: free radius (mm) of o
 }
 
 #: Work-group sizes of the compute kernels.
