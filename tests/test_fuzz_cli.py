@@ -131,6 +131,7 @@ RENDER_FLAGS = {
     "--mode": (["composite", "mip"], ["max"]), "--brick-size": (["1", "8"], ["0", "257"]),
     "--lighting": (["phong", "l1", "l2"], ["l3"]), "--shadow-step-factor": (["1", "2"], ["0", "-1"]),
     "--shadow-length": (["0", "50"], ["-1"]), "--scatter-g": (["0", "-1", "1"], ["1.5", "-2"]),
+    "--shadow-geometry": (["boxes", "meshes"], ["rays"]),
     "--gradients": (["central", "precomputed"], ["sobel"]), "--truncation": (["warn", "error"], ["ignore"]),
     "--rays": (["0.5", "1", "8"], ["0", "-1", "1.5"]), "--threshold": (["0", "0.5", "-1"], []),
     "--falloff-radius": (["1", "6"], ["0", "-1"]), "--iso-level": (["0", "50"], []),

@@ -448,7 +448,7 @@ CASES = {
     "primitive-missing": (BASE + OBJ + "[meshes.b]\nprimitive = 'torus'\nmajor_radius = 2", ["meshes.b: missing required key 'minor_radius' for primitive = \"torus\""]),
     "path-mesh-key": (BASE + OBJ + "[meshes.b]\npath = 'ball.stl'\nradius = 1", ["meshes.b.radius: unknown key for a path mesh", "path, repair"]),
     "camera-key": ("[camera]\neye = [0, 0, 1]\ntarget = [0, 0, 0]\nfov = 30" + BASE + OBJ, ["camera.fov: unknown key", "did you mean 'fov_y'"]),
-    "render-key": ("[render]\nsteps = 3" + BASE + OBJ, ["render.steps: unknown key", "brick_size, early_termination, empty_space_skipping, height, lighting, max_fragments, mode, scatter_g, scatter_samples, shadow_length, shadow_step_factor, step_factor, truncation, width"]),
+    "render-key": ("[render]\nsteps = 3" + BASE + OBJ, ["render.steps: unknown key", "brick_size, early_termination, empty_space_skipping, height, lighting, max_fragments, mode, scatter_g, scatter_samples, shadow_geometry, shadow_length, shadow_step_factor, step_factor, truncation, width"]),
     "light-key": ("[[lights]]\nkind = 'headlight'\ndirection = [0, 0, 1]" + BASE + OBJ, ["lights[0].direction: unknown key for kind = \"headlight\"", "color, intensity, kind"]),
     "csg-key": (BASE + OBJ + "[csg.c]\nop = 'union'\nchildren = ['ct']\nname = 'x'", ["csg.c.name: unknown key", "children, op"]),
     "tf-key": (BASE + OBJ + "[transfer_functions.t]\npreset = 'ct_bone'\nunit = 1", ["transfer_functions.t.unit: unknown key", "did you mean 'unit_distance'"]),

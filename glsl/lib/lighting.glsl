@@ -5,7 +5,9 @@
 // receive shadows under both (lightSurface).
 //
 // Reads defines: NUM_LEAVES, NUM_VOLUMES, NUM_LIGHTS (> 0), HAS_MATERIALS, HAS_VOLUME_SHADING,
-//   HAS_SCATTERING (0 | 1, default 0), GRADIENT_EPSILON; LEAF_EMISSION_ONLY (glvol.gl.layout).
+//   HAS_SCATTERING (0 | 1, default 0), GRADIENT_EPSILON; LEAF_EMISSION_ONLY (glvol.gl.layout);
+//   TRACED_SHADOWS (0 | 1, default 0: shadow rays through the boundary meshes and CSG,
+//   lib/traced_shadow.glsl, instead of the box method below; RenderOptions.shadow_geometry).
 // Uniforms: shadowStepFactor (shadow-ray step in units of each volume's smallest voxel edge),
 //   shadowLength (mm, longest shadow ray; 3e38 = unbounded), maxShadowSamples (per leaf
 //   and shadow ray, a guard as maxSegmentSamples),
@@ -13,8 +15,10 @@
 //   samples per volume sample), scatterRadius (voxels, distance of the farthest scatter sample).
 //
 // Which leaves a shadow ray meets. The fragment lists describe the primary ray only, so a shadow
-// ray cannot reuse them, and intersecting it with every boundary mesh per sample is out of
-// reach. We choose the analytic box method: each leaf is replaced by a box in its own frame,
+// ray cannot reuse them. Two methods, chosen by RenderOptions.shadow_geometry: "meshes"
+// (TRACED_SHADOWS) walks the shadow ray's hits from the scene BVH with the CSG tree
+// (lib/traced_shadow.glsl); "boxes", the default and the cheaper, is the analytic box method
+// described here: each leaf is replaced by a box in its own frame,
 // intersected with the shadow ray by a slab test --
 //   * a volume leaf by its box of whole voxels (atlas coordinates [lo - texel/2, hi + texel/2]),
 //   * a material leaf by the bounding box of its boundary mesh in its object frame (the record
@@ -44,6 +48,9 @@
 #ifndef GRADIENT_EPSILON
 #define GRADIENT_EPSILON 1e-4
 #endif
+#ifndef TRACED_SHADOWS
+#define TRACED_SHADOWS 0
+#endif
 #if NUM_LIGHTS < 1
 #error lib/lighting.glsl needs NUM_LIGHTS >= 1
 #endif
@@ -69,9 +76,16 @@ vec2 boxInterval(mat4 boxFromWorld, vec3 lo, vec3 hi, vec3 origin, vec3 dir) {
     return vec2(max(max(tNear.x, tNear.y), tNear.z), min(min(tFar.x, tFar.y), tFar.z));
 }
 
+#if TRACED_SHADOWS
+#include "lib/traced_shadow.glsl"
+#endif
+
 // Optical depth (dimensionless) from pWorld along toLight (unit) over [0, tMax] through every
-// leaf that casts shadows (see the header for the method).
+// leaf that casts shadows (see the header for the method; TRACED_SHADOWS: lib/traced_shadow.glsl).
 float shadowOpticalDepth(vec3 pWorld, vec3 toLight, float tMax) {
+#if TRACED_SHADOWS
+    return tracedShadowOpticalDepth(pWorld, toLight, tMax, shadowStepFactor, maxShadowSamples, SHADOW_TAU_MAX);
+#else
     float tau = 0.0;
     for (int v = 0; v < NUM_VOLUMES; ++v) {
         if ((leaves[v].info.x & LEAF_EMISSION_ONLY) != 0) continue;
@@ -109,6 +123,7 @@ float shadowOpticalDepth(vec3 pWorld, vec3 toLight, float tMax) {
     }
 #endif
     return tau;
+#endif
 }
 
 // Unit vector from pWorld towards light i and the shadow-ray length (mm) to it (shadowLength

@@ -33,6 +33,9 @@ BENCHMARKS = {
     "access": ("glvol.bench.access", "path safety (thesis 6.3): brute-force kernel vs fast method vs numpy reference "
                "against target size and output grid; accuracy against time for step, spacing, margin and the fast "
                "method's knobs; the chest-CT liver case's path-safety stage"),
+    "raytrace": ("glvol.bench.raytrace", "secondary rays (thesis 2.1): BVH build time and memory against triangle "
+                 "count (20k-1M), GPU hit queries against the numpy reference; L1 shadows through boxes vs "
+                 "boundary meshes + CSG, frame time and error against the float64 reference"),
     "multivolume": ("glvol.bench.multivolume", "thesis scenes C1-C8, S1-S3: fragment lists vs depth peeling; "
                     "scaling with volumes and depth; accuracy vs time"),
 }

@@ -40,6 +40,16 @@ BINDINGS = {
     "BINDING_ACCESS_ELEMENTS": 22,  # path safety: SurfaceElement per target surface element (glsl/access/elements.glsl)
     "BINDING_ACCESS_SUMS": 23,  # path safety: AccessSums per output voxel of a chunk (glsl/access/sums.glsl)
     "BINDING_ACCESS_VOXELS": 24,  # path safety, voxel-list mode: uint output-voxel index per invocation
+    "BINDING_BVH_NODES": 25,  # secondary rays: BvhNode per BVH node (glsl/lib/bvh.glsl, glvol/render/bvh.py)
+    "BINDING_BVH_TRIANGLES": 26,  # secondary rays: BvhTriangle per boundary triangle, world space
+    "BINDING_BVH_STATS": 27,  # secondary rays: BvhStats counters (glsl/lib/ray_hits.glsl)
+    "BINDING_BVH_QUERY_RAYS": 28,  # BVH query kernel: (origin, t_max, direction, 0) per ray (glsl/bvh/ray_hits.comp)
+    "BINDING_BVH_QUERY_HITS": 29,  # BVH query kernel: MAX_RAY_HITS FragmentNode per ray
+    "BINDING_BVH_QUERY_COUNTS": 30,  # BVH query kernel: (kept, total) hits per ray
+    "BINDING_OPTICS_LEAVES": 31,  # optical paths: LeafOptics per GPU leaf (glsl/optics/paths.comp)
+    "BINDING_OPTICS_RAYS": 32,  # optical paths: (origin, 0, direction, 0) per ray
+    "BINDING_OPTICS_OUTPUTS": 33,  # optical paths: PATH_OUTPUTS PathOutput per ray
+    "BINDING_OPTICS_SUMS": 34,  # optical paths: PathSums per ray
 }
 
 #: Texture and image units.
@@ -79,6 +89,16 @@ CONSTANTS = {
     "TF_TABLE_SIZE": TABLE_SIZE,  # entries per transfer-function row
     "PEEL_NONE": 0xFFFFFFFF,  # depth-peeling layer record: no (further) layer at this pixel
     "NCC_SUM_COUNT": 6,  # floats per NCC partial row: |Omega|, sum I, sum J, sum I^2, sum J^2, sum I J
+    "BVH_STACK_SIZE": 64,  # secondary rays: traversal stack entries = deepest BVH level built (glvol/render/bvh.py)
+    "BVH_LEAF_BIT": 0x80000000,  # BvhNode.count: the node is a leaf
+    "MAX_RAY_HITS": 64,  # secondary rays: nearest hits kept per ray (glsl/lib/ray_hits.glsl)
+    "OPTICS_STACK_SIZE": 32,  # optical paths: pending branches per ray (depth-first: depth limit + 1 needed)
+    "PATH_OUTPUTS": 16,  # optical paths: terminal branches written per ray (more are summed, counted)
+    "OPTICS_NONE": 0,  # LeafOptics.kind: the leaf does not bend rays
+    "OPTICS_DIELECTRIC": 1,  # LeafOptics.kind: glass (index of refraction, Fresnel, Beer-Lambert)
+    "OPTICS_MIRROR": 2,  # LeafOptics.kind: a mirror (reflectance)
+    "PATH_ESCAPED": 0,  # PathOutput kind: the branch left the scene
+    "PATH_DEPTH_LIMIT": 1,  # PathOutput kind: the branch reached the depth limit (its fallback)
 }
 
 #: LeafRecord.info.x bits (glsl/lib/scene_records.glsl).
@@ -169,6 +189,67 @@ ACCESS_SUMS = np.dtype([
     ("bvv", "<f4"),
 ])
 
+#: BvhNode per BVH node, std430 BINDING_BVH_NODES (glsl/lib/bvh.glsl): box; first child or triangle, count
+#: (BVH_LEAF_BIT set: a leaf of count & ~BVH_LEAF_BIT triangles); built by glvol/render/bvh.py.
+BVH_NODE = np.dtype([
+    ("lo", "<f4", (3,)),
+    ("first", "<u4"),
+    ("hi", "<f4", (3,)),
+    ("count", "<u4"),
+])
+
+#: BvhTriangle per boundary triangle, std430 BINDING_BVH_TRIANGLES (glsl/lib/bvh.glsl): world v0, e1, e2
+#: (e1 x e2 outward), GPU leaf index, octahedral vertex normals, |e1 x e2|.
+BVH_TRIANGLE = np.dtype([
+    ("v0", "<f4", (3,)),
+    ("leaf", "<u4"),
+    ("e1", "<f4", (3,)),
+    ("normal0", "<u4"),
+    ("e2", "<f4", (3,)),
+    ("normal1", "<u4"),
+    ("normal2", "<u4"),
+    ("cross_length", "<f4"),
+    ("pad0", "<u4"),
+    ("pad1", "<u4"),
+])
+
+#: Secondary-ray counters, std430 block BvhStats at BINDING_BVH_STATS (glsl/lib/ray_hits.glsl): invocations
+#: (pixels of the ray kernel) with a secondary ray beyond MAX_RAY_HITS hits / beyond the stack.
+BVH_STATS = np.dtype([
+    ("stat_hit_overflow_invocations", "<u4"),
+    ("stat_stack_overflow_invocations", "<u4"),
+    ("stat_max_hits", "<u4"),
+    ("stat_pad", "<u4"),
+])
+
+#: LeafOptics per GPU leaf, std430 BINDING_OPTICS_LEAVES (glsl/optics/paths.comp; glvol/render/optics.py).
+LEAF_OPTICS = np.dtype([
+    ("kind", "<i4"),
+    ("ior", "<f4"),
+    ("reflectance", "<f4"),
+    ("smooth_normals", "<i4"),
+    ("absorption", "<f4", (4,)),
+])
+
+#: PathOutput per terminal branch, std430 BINDING_OPTICS_OUTPUTS: (origin, depth), (direction, kind), weight.
+PATH_OUTPUT = np.dtype([
+    ("origin_depth", "<f4", (4,)),
+    ("direction_kind", "<f4", (4,)),
+    ("weight", "<f4", (4,)),
+])
+
+#: PathSums per ray, std430 BINDING_OPTICS_SUMS: where the ray's unit weight went (rgb each).
+PATH_SUMS = np.dtype([
+    ("escaped", "<f4", (4,)),
+    ("depth_limited", "<f4", (4,)),
+    ("dropped", "<f4", (4,)),
+    ("absorbed", "<f4", (4,)),
+    ("outputs", "<u4"),
+    ("branches", "<u4"),
+    ("stack_overflows", "<u4"),
+    ("hit_overflows", "<u4"),
+])
+
 #: PeelDepth per pixel, std430 storage buffer BINDING_PEEL_DEPTHS (glsl/depthpeel/peel_state.glsl).
 PEEL_DEPTH = np.dtype([
     ("front", "<u4"),
@@ -208,6 +289,12 @@ RECORDS = {
     "PeelDepth": (PEEL_DEPTH, "depthpeel/peel_state.glsl", "std430"),
     "SurfaceElement": (SURFACE_ELEMENT, "access/elements.glsl", "std430"),
     "AccessSums": (ACCESS_SUMS, "access/sums.glsl", "std430"),
+    "BvhNode": (BVH_NODE, "lib/bvh.glsl", "std430"),
+    "BvhTriangle": (BVH_TRIANGLE, "lib/bvh.glsl", "std430"),
+    "BvhStats": (BVH_STATS, "lib/ray_hits.glsl", "std430"),
+    "LeafOptics": (LEAF_OPTICS, "optics/paths.comp", "std430"),
+    "PathOutput": (PATH_OUTPUT, "optics/paths.comp", "std430"),
+    "PathSums": (PATH_SUMS, "optics/paths.comp", "std430"),
 }
 
 #: Records whose arrays are sized by a define of the program: name -> (dtype for a size, file, rule, define).

@@ -57,6 +57,9 @@ class RayFragments:
         the barycentrics (outward oriented; not flipped towards the viewer).
     offsets : (N + 1,) int64
         Fragments of ray ``i`` are ``offsets[i]:offsets[i + 1]``.
+    face_normal : (F, 3) float64
+        Unit world-space outward normal of the triangle hit (the geometric normal; optics with
+        flat faces, glvol.reference.optics).
     """
 
     ray: np.ndarray
@@ -65,6 +68,7 @@ class RayFragments:
     is_back: np.ndarray
     normal: np.ndarray
     offsets: np.ndarray
+    face_normal: np.ndarray = None
 
     @property
     def n_rays(self) -> int:
@@ -368,19 +372,19 @@ def ray_fragments(scene: Scene, origins, directions, geometry=None) -> RayFragme
         bad = ln < 1e-12
         n[bad] = geo.face_normals[tri[bad]]
         ln[bad] = 1.0
-        parts.append((cand[r], t, np.full(len(t), li, np.int64), is_back, n / ln[:, None]))
+        parts.append((cand[r], t, np.full(len(t), li, np.int64), is_back, n / ln[:, None], geo.face_normals[tri]))
     if parts:
-        ray, t, leaf, is_back, normal = (np.concatenate(c) for c in zip(*parts))
+        ray, t, leaf, is_back, normal, face = (np.concatenate(c) for c in zip(*parts))
         keep = _deduplicate(ray, leaf, is_back, t)
-        ray, t, leaf, is_back, normal = ray[keep], t[keep], leaf[keep], is_back[keep], normal[keep]
+        ray, t, leaf, is_back, normal, face = ray[keep], t[keep], leaf[keep], is_back[keep], normal[keep], face[keep]
         order = np.lexsort((is_back, leaf, t, ray))
-        ray, t, leaf, is_back, normal = ray[order], t[order], leaf[order], is_back[order], normal[order]
+        ray, t, leaf, is_back, normal, face = ray[order], t[order], leaf[order], is_back[order], normal[order], face[order]
     else:
         ray = leaf = np.zeros(0, np.int64)
         t = np.zeros(0)
         is_back = np.zeros(0, bool)
-        normal = np.zeros((0, 3))
+        normal = face = np.zeros((0, 3))
     offsets = np.zeros(len(o) + 1, np.int64)
     offsets[1:] = np.cumsum(np.bincount(ray, minlength=len(o)))
     return RayFragments(ray=ray.astype(np.int64), t=t, leaf=leaf.astype(np.int64), is_back=is_back,
-                        normal=normal, offsets=offsets)
+                        normal=normal, offsets=offsets, face_normal=face)

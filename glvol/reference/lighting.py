@@ -307,10 +307,12 @@ def _render_lit(scene, camera, step_factor, early_termination, shadow_step_facto
     return out.reshape(camera.height, camera.width, 4)
 
 
-def _lit_color(leaf, sampler, pv, w, p, view, albedo, sigma, lights, shadow_step_factor, shadow_length, scatter):
+def _lit_color(leaf, sampler, pv, w, p, view, albedo, sigma, lights, shadow_step_factor, shadow_length, scatter,
+               transmittance=None):
     """L1 colour of samples: sum_l I_l [k_a c + T_l (k_d c max(n.l, 0) + k_s max(n.h, 0)^s)] when shaded,
     c sum_l I_l T_l otherwise; with ``scatter`` (L2) plus c sum_l I_l T_l 4 pi p_HG((-l).v) A
-    (docs/rendering-model.md, "Lighting models")."""
+    (docs/rendering-model.md, "Lighting models"). ``transmittance(points, to_light, t_max)`` gives
+    T_l (default: the box method through ``leaf`` alone, :func:`shadow_transmittance`)."""
     if not lights:
         return albedo.copy()
     K = len(p)
@@ -334,7 +336,10 @@ def _lit_color(leaf, sampler, pv, w, p, view, albedo, sigma, lights, shadow_step
         t_max = dist if shadow_length is None else np.minimum(dist, shadow_length)
         T = np.ones(K)
         go = lit & ~zero & (t_max > SHADOW_MIN_LENGTH)
-        T[go] = shadow_transmittance(leaf, p[go], to_light[go], t_max[go], shadow_step_factor)
+        if transmittance is None:
+            T[go] = shadow_transmittance(leaf, p[go], to_light[go], t_max[go], shadow_step_factor)
+        else:
+            T[go] = transmittance(p[go], to_light[go], t_max[go])
         local = T[:, None] * albedo
         if leaf.shading is not None and np.any(shaded):
             k = leaf.shading
@@ -374,3 +379,177 @@ def _composite(ray, sigma, color, d, rays: int, early_termination: float) -> np.
     final = np.where(stopped_before, 1.0, transmit).prod(axis=1)
     out[:, 3] = 1.0 - final
     return out
+
+
+def traced_shadow_transmittance(scene: Scene, points, to_light, t_max, shadow_step_factor: float = 1.0,
+                                geometry=None, tables=None) -> np.ndarray:
+    """Transmittance T = exp(-integral of sigma) (thesis Eq. 3.5) along shadow rays through the scene's
+    boundary meshes and CSG (``shadow_geometry = "meshes"``; docs/rendering-model.md, "Lighting models").
+
+    The shadow ray ``x + s l``, ``0 <= s <= t_max``, is a ray like a camera ray: its fragments with
+    every leaf boundary (:func:`glvol.reference.ray_fragments`), grouped, give per gap the active
+    leaves (inside and every CSG ancestor true, :func:`glvol.reference.csg.build_gaps`). In each gap
+    ``[a, b]`` (clipped to ``[0, t_max]``) an active volume leaf adds the midpoint rule on
+    ``n = ceil((b - a) / h)`` cells of ``h = shadow_step_factor * world_step`` anchored at ``b`` (the
+    last cell partial), an active material leaf ``sigma_t (b - a)``; emission-only leaves add nothing.
+
+    Parameters
+    ----------
+    scene : Scene
+    points : (K, 3) float, mm, world
+        Shadow-ray origins.
+    to_light : (K, 3) float
+        Unit directions towards the light.
+    t_max : (K,) float, mm
+        Shadow-ray lengths (``inf`` for a directional light without ``shadow_length``).
+    shadow_step_factor : float, > 0
+    geometry, tables : optional
+        Precomputed ``leaf_geometry`` per leaf and ``CSGTables`` (reuse across calls).
+
+    Returns
+    -------
+    (K,) float64 in [0, 1].
+    """
+    from .csg import CSGTables, build_gaps
+    from .intersect import leaf_geometry, ray_fragments
+
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    to_light = np.asarray(to_light, np.float64).reshape(-1, 3)
+    K = len(points)
+    t_max = np.broadcast_to(np.asarray(t_max, np.float64), (K,))
+    tau = np.zeros(K)
+    leaves = scene.leaves()
+    if K == 0 or not leaves:
+        return np.exp(-tau)
+    geometry = geometry if geometry is not None else [leaf_geometry(l) for l in leaves]
+    tables = tables if tables is not None else CSGTables(scene.items, leaves)
+    gaps = build_gaps(ray_fragments(scene, points, to_light, geometry), len(leaves), tables)
+    a = np.maximum(gaps.t0, 0.0)
+    b = np.minimum(gaps.t1, t_max[gaps.ray])
+    length = np.where(np.isfinite(b) & (b > a), b - a, 0.0)
+    for li, leaf in enumerate(leaves):
+        if leaf.emission_only:
+            continue
+        g = np.nonzero(gaps.active[:, li] & (length > 0))[0]
+        if not len(g):
+            continue
+        if not leaf.is_volume:
+            tau += np.bincount(gaps.ray[g], leaf.material.extinction * length[g], minlength=K)
+            continue
+        sampler = VolumeSampler(leaf)
+        step = shadow_step_factor * leaf.world_step()
+        n = np.maximum(np.ceil(length[g] / step), 1).astype(np.int64)
+        h = np.maximum(step, length[g] / n)
+        cell = np.repeat(np.arange(len(g)), n)
+        k = np.arange(len(cell)) - np.repeat(np.cumsum(n) - n, n)
+        weight = np.where(k == n[cell] - 1, length[g][cell] - (n[cell] - 1) * h[cell], h[cell])
+        ray = gaps.ray[g][cell]
+        s = b[g][cell] - (k + 0.5) * h[cell]  # the lattice anchored at the gap's light-side end
+        sigma = _extinction(sampler, points[ray] + s[:, None] * to_light[ray])
+        tau += np.bincount(ray, sigma * weight, minlength=K)
+    return np.exp(-tau)
+
+
+def render_l2_traced_reference(scene: Scene, camera: Camera, step_factor: float = 1.0, early_termination: float = 0.99,
+                               shadow_step_factor: float = 1.0, shadow_length: float = None, scatter_g: float = 0.3,
+                               scatter_samples: int = 15, scatter_radius: float = 3.0) -> np.ndarray:
+    """:func:`render_l1_traced_reference` under L2: plus single scattering with the scatter estimate
+    of :func:`scatter_estimate` (as :func:`render_l2_reference`), the shadow rays through the
+    boundary meshes and CSG."""
+    scatter = {"g": scatter_g, "samples": scatter_samples, "radius": scatter_radius}
+    return _render_lit_traced(scene, camera, step_factor, early_termination, shadow_step_factor, shadow_length, scatter)
+
+
+def render_l1_traced_reference(scene: Scene, camera: Camera, step_factor: float = 1.0, early_termination: float = 0.99,
+                               shadow_step_factor: float = 1.0, shadow_length: float = None) -> np.ndarray:
+    """Render a scene of volumes and homogeneous regions under L1 with shadow rays through the
+    boundary meshes and CSG (:func:`traced_shadow_transmittance`), in float64.
+
+    Camera rays are walked as by :func:`glvol.reference.render_reference` (fragments, groups,
+    CSG, midpoint samples of each segment with an active volume at ``step_factor`` times the
+    finest active volume's step, material-only segments in one exact step); each lit sample of an
+    active volume leaf is coloured by the L1 rule of docs/rendering-model.md ("Lighting models"),
+    material interiors emit unlit.
+
+    Parameters
+    ----------
+    scene : Scene
+        Volume leaves (any boundary mesh), material leaves, any CSG; no visible surfaces.
+    camera : Camera
+    step_factor, early_termination, shadow_step_factor, shadow_length
+        As :func:`render_l1_reference`.
+
+    Returns
+    -------
+    (H, W, 4) float64 premultiplied RGBA, row 0 = top.
+
+    Raises
+    ------
+    SceneError
+        A scene with a visible surface (surfaces are outside this reference).
+    """
+    return _render_lit_traced(scene, camera, step_factor, early_termination, shadow_step_factor, shadow_length, None)
+
+
+def _render_lit_traced(scene, camera, step_factor, early_termination, shadow_step_factor, shadow_length, scatter):
+    """L1 (``scatter`` None) or L2 (``scatter``: g, samples, radius) image with traced shadow rays."""
+    from .csg import CSGTables, build_gaps
+    from .intersect import leaf_geometry, ray_fragments
+
+    if not isinstance(scene, Scene):
+        raise SceneError(f"render_l1_traced_reference: scene must be a Scene, got {type(scene).__name__}")
+    leaves = scene.leaves()
+    surfaced = [l.name for l in leaves if l.material.surface.visible]
+    if surfaced:
+        raise SceneError(f"render_l1_traced_reference covers no visible surfaces; leaves {surfaced} have one")
+    lights = [light.resolved(camera) for light in scene.lights]
+    origins, directions = (a.reshape(-1, 3) for a in camera.rays())
+    N = len(origins)
+    geometry = [leaf_geometry(l) for l in leaves]
+    tables = CSGTables(scene.items, leaves)
+    gaps = build_gaps(ray_fragments(scene, origins, directions, geometry), len(leaves), tables)
+    is_volume = np.array([l.is_volume for l in leaves])
+    steps = np.array([l.world_step() if l.is_volume else np.inf for l in leaves])
+    mat_sigma = np.array([0.0 if l.is_volume else l.material.extinction for l in leaves])
+    mat_color = np.array([l.material.color for l in leaves], np.float64)
+    L = gaps.t1 - gaps.t0
+    usable = np.isfinite(gaps.t1) & (L > 0)
+    volume_active = gaps.active & is_volume[None, :]
+    any_volume = volume_active.any(axis=1)
+    seg_sigma = gaps.active.astype(np.float64) @ mat_sigma
+    seg_emit = gaps.active.astype(np.float64) @ (mat_sigma[:, None] * mat_color)
+    seg = np.nonzero(usable & (any_volume | (seg_sigma > 0)))[0]
+    n = np.ones(len(seg), np.int64)
+    vol = any_volume[seg]
+    if np.any(vol):
+        s = step_factor * np.min(np.where(volume_active[seg[vol]], steps[None, :], np.inf), axis=1)
+        n[vol] = np.maximum(np.ceil(L[seg[vol]] / s), 1).astype(np.int64)
+    g = np.repeat(seg, n)
+    i = np.arange(len(g)) - np.repeat(np.cumsum(n) - n, n)
+    d = L[g] / np.repeat(n, n)
+    t = gaps.t0[g] + (i + 0.5) * d
+    ray = gaps.ray[g]
+    p = origins[ray] + t[:, None] * directions[ray]
+    view = -directions[ray]
+    sigma = seg_sigma[g].copy()
+    emit = seg_emit[g].copy()
+    shadow = (lambda q, l, tm: traced_shadow_transmittance(scene, q, l, tm, shadow_step_factor, geometry, tables))
+    for li, leaf in enumerate(leaves):
+        if not leaf.is_volume:
+            continue
+        m = np.nonzero(volume_active[g, li])[0]
+        if not len(m):
+            continue
+        sampler = VolumeSampler(leaf)
+        pv = transform_points(sampler.voxel_from_world, p[m])
+        w = sampler.values(pv)
+        rgba = sampler.tf_rgba(sampler.tf_coordinate(w))
+        s_leaf = -np.log1p(-np.minimum(rgba[:, 3], 1.0 - OPAQUE_EPSILON)) / sampler.unit
+        color = rgba[:, :3]
+        if not leaf.emission_only:
+            color = _lit_color(leaf, sampler, pv, w, p[m], view[m], color, s_leaf, lights, shadow_step_factor,
+                               shadow_length, scatter, shadow)
+        sigma[m] += s_leaf
+        emit[m] += s_leaf[:, None] * color
+    color = np.divide(emit, sigma[:, None], out=np.zeros_like(emit), where=sigma[:, None] > 0)
+    return _composite(ray, sigma, color, d, N, early_termination).reshape(camera.height, camera.width, 4)

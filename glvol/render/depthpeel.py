@@ -71,7 +71,7 @@ from .gpu_scene import GpuScene
 from .options import RenderOptions
 from .records import light_records, specialization
 from .scene_renderer import (RenderResult, SceneRenderer, bind_scene_resources, rasterize_leaves, report_truncation,
-                             segment_uniforms)
+                             secondary_ray_truncation, segment_uniforms)
 
 #: Specialization keys of the fragment-list kernel that peeling does not use (no K cap).
 FRAGMENT_LIST_ONLY = ("MAX_FRAGMENTS", "EXACT_FRAGMENTS")
@@ -302,6 +302,8 @@ class DepthPeelingRenderer(SceneRenderer):
         buffers = self._buffers_for(camera)
         buffers.reset()
         lights = ctx.buffer(light_records(self.gpu.scene, camera))
+        if self.gpu.bvh is not None:
+            self.gpu.bvh.reset_stats()
         fragments = self.count_pass.run(self.gpu, camera, buffers)
         t_count = time.perf_counter() - t0
         t_peel = t_layers = 0.0
@@ -347,7 +349,11 @@ class DepthPeelingRenderer(SceneRenderer):
             truncation = (f"layer cap reached: {pass_stats['capped_pixels']} of {camera.width * camera.height} pixels still "
                           f"had fragments behind layer {options.max_layers} (RenderOptions.max_layers); their far part "
                           "is missing from the image (raise max_layers, or truncation='error' to refuse such frames)")
-        return RenderResult(image, stats, timings, list(self.gpu.log), pass_stats["capped_pixels"], truncation)
+        # Secondary rays that lost hits, counted per layer invocation (a pixel may count once per layer).
+        cut, secondary = secondary_ray_truncation(self.gpu, camera.width * camera.height)
+        if secondary:
+            truncation = f"{truncation}; {secondary}" if truncation else secondary
+        return RenderResult(image, stats, timings, list(self.gpu.log), pass_stats["capped_pixels"] + cut, truncation)
 
     def shader_source(self, camera: Camera) -> str:
         """The final GLSL of the layer kernel for this scene and camera."""

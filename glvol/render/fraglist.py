@@ -30,7 +30,7 @@ from .gpu_scene import GpuScene
 from .options import RenderOptions
 from .records import light_records, specialization
 from .scene_renderer import (RenderResult, SceneRenderer, bind_scene_resources, rasterize_leaves, report_truncation,
-                             segment_uniforms)
+                             secondary_ray_truncation, segment_uniforms)
 
 FRAGMENT_NODE_BYTES = layout.FRAGMENT_NODE.itemsize
 MAX_REBUILDS = 4
@@ -279,18 +279,24 @@ class FragmentListRenderer(SceneRenderer):
         lists = self.build_fragments(camera)  # makes the context current
         ctx.finish()
         t1 = time.perf_counter()
+        if self.gpu.bvh is not None:
+            self.gpu.bvh.reset_stats()
         out = self.raycast_pass.run(self.gpu, lists, camera, self.options, pixels)
         ctx.finish()
         t2 = time.perf_counter()
         log = list(self.gpu.log) + self.build_pass.log
         self.build_pass.log = []
         truncation = None
+        traced = camera.width * camera.height if pixels is None else len(pixels)
         if out.overflow_pixels:
-            traced = camera.width * camera.height if pixels is None else len(pixels)
             truncation = (f"{out.overflow_pixels} of {traced} pixels had more than K={self.options.max_fragments} "
                           f"fragments (the deepest {out.max_depth}); their farthest fragments were dropped, so each "
                           "misses at most its remaining transmittance (raise max_fragments up to 256, or "
                           "exact_fragments=True; truncation='error' refuses such frames)")
+        secondary = secondary_ray_truncation(self.gpu, traced)
+        truncated_pixels = out.overflow_pixels + secondary[0]  # a pixel cut both ways counts twice
+        if secondary[1]:
+            truncation = f"{truncation}; {secondary[1]}" if truncation else secondary[1]
         stats = {
             "fragments": lists.fragments,
             "fragment_capacity": lists.capacity,
@@ -301,10 +307,11 @@ class FragmentListRenderer(SceneRenderer):
             "triangles": self.gpu.triangle_count,
             **{f"{k}_bytes": v for k, v in self.gpu.memory_bytes().items()},
             **self.gpu.empty_space_stats(),
+            **(self.gpu.bvh.bvh.stats() if self.gpu.bvh is not None else {}),
         }
         timings = {"fragments": (t1 - t0) * 1e3, "raycast": (t2 - t1) * 1e3, "total": (t2 - t0) * 1e3,
                    "scene_build": self.gpu.build_seconds * 1e3}
-        result = RenderResult(out.image, stats, timings, log, out.overflow_pixels, truncation)
+        result = RenderResult(out.image, stats, timings, log, truncated_pixels, truncation)
         report_truncation(result, self.options)
         return result
 

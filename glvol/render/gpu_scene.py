@@ -20,7 +20,8 @@ from .checks import check_gpu_representable, check_renderable
 from .empty_space import EmptySpacePass, boundary_buffer_bytes, volume_brick_ranges
 from .memory import MemoryEstimate
 from .options import RenderOptions
-from .records import csg_layout, csg_records, gpu_leaf_order, leaf_records, lighting_effects, tf_coordinate_map
+from .bvh import GpuBvh, SceneBvh
+from .records import csg_layout, csg_records, gpu_leaf_order, leaf_records, lighting_effects, tf_coordinate_map, traced_shadows
 
 #: Bytes per transfer-function table entry (RGBA32F) and per mesh vertex (position, normal) and face.
 TF_ENTRY_BYTES = 16
@@ -53,6 +54,7 @@ class GpuScene:
     build_seconds: float = 0.0
     skip_boundaries: dict = field(default_factory=dict)  # GPU leaf index -> BoundaryBuffers (empty-space skipping)
     gradient_atlas: GradientAtlas = None  # options.gradients == "precomputed" and the kernel shades with gradients
+    bvh: GpuBvh = None  # the scene BVH of secondary rays (shadow_geometry = "meshes" with shadows), glvol/render/bvh.py
 
     @classmethod
     def build(cls, glctx, scene: Scene, options: RenderOptions, frame_memory: dict = None) -> "GpuScene":
@@ -98,12 +100,16 @@ class GpuScene:
             gradients = None
             if options.gradients == "precomputed" and lighting_effects(scene, order, options)["HAS_GRADIENTS"] and atlas.slots:
                 gradients = GradientAtlas.build(ctx, atlas)
+            bvh = None
+            if traced_shadows(scene, order, options):
+                bvh = GpuBvh.upload(ctx, SceneBvh.build(scene))
+                made.append(bvh)
         except DeviceLimitError as exc:
             for obj in made:
                 obj.release()
             raise DeviceLimitError(f"{exc} (scene {scene.name!r}: {estimate.against(glctx.memory_bytes, glctx.memory_source)})") from None
         return cls(scene, order, atlas, tf_table, leaf_buffer, csg_buffer, csg, meshes, log, time.perf_counter() - start,
-                   skip, gradients)
+                   skip, gradients, bvh)
 
     @staticmethod
     def estimate_memory(scene: Scene, options: RenderOptions, max_3d_texture_size: int,
@@ -134,6 +140,8 @@ class GpuScene:
                 if leaf.is_volume and leaf.boundary_is_volume_box:
                     for name, size in boundary_buffer_bytes(shapes[id(leaf.volume)], options.brick_size).items():
                         storage[f"{name} of {leaf.name!r}"] = size
+        if traced_shadows(scene, order, options):
+            storage["BVH"] = SceneBvh.estimate_bytes(sum(l.boundary.triangle_count for l in order))
         storage.update(frame_memory or {})
         parts = {
             "volume atlas": atlas_texels * VALUE_TEXEL_BYTES,
@@ -167,6 +175,7 @@ class GpuScene:
             "gradient_atlas": self.gradient_atlas.nbytes if self.gradient_atlas is not None else 0,
             "transfer_table": self.tf_table.texture.width * self.tf_table.texture.height * 16,
             "meshes": sum(b.vbo.size + b.ibo.size for b in [*self.meshes.values(), *self.skip_boundaries.values()]),
+            **({"bvh": self.bvh.nbytes} if self.bvh is not None else {}),
         }
 
     def release(self):
@@ -174,6 +183,8 @@ class GpuScene:
         self.tf_table.release()
         if self.gradient_atlas is not None:
             self.gradient_atlas.release()
+        if self.bvh is not None:
+            self.bvh.release()
         self.leaf_buffer.release()
         self.csg_buffer.release()
         for b in [*self.meshes.values(), *self.skip_boundaries.values()]:

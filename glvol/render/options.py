@@ -17,6 +17,8 @@ from .. import validation
 from ..errors import SceneError
 
 MODES = ("composite", "mip")
+#: What shadow rays (l1, l2) see of each leaf (docs/rendering-model.md, "Lighting models").
+SHADOW_GEOMETRIES = ("boxes", "meshes")
 #: Lighting models of volume samples (thesis 3.4; docs/rendering-model.md, "Lighting models").
 LIGHTING_MODELS = ("phong", "l1", "l2")
 #: Where gradients of shaded / scattering volume samples come from (docs/rendering-model.md, "Phong").
@@ -157,6 +159,10 @@ class RenderOptions:
                                        lo=0.0, lo_open=True, scene_file=True, command_line=True)
     shadow_length: float = option(None, "longest shadow ray in mm (None: to the light / out of the scene; l1, l2)",
                                   lo=0.0, unit="mm", optional=True, scene_file=True, command_line=True)
+    shadow_geometry: str = option("boxes", '"boxes": a shadow ray (l1, l2) sees each leaf as its box, no CSG; '
+                                           '"meshes": its boundary mesh and the CSG tree, through a BVH of every '
+                                           "boundary triangle (thesis 2.1, Algorithm 1)",
+                                  choices=SHADOW_GEOMETRIES, scene_file=True, command_line=True)
     scatter_g: float = option(0.3, "Henyey-Greenstein asymmetry g (0 isotropic; l2)", lo=-1.0, hi=1.0,
                               symbol="Henyey-Greenstein g", scene_file=True, command_line=True)
     scatter_samples: int = option(15, "most gradient-guided scatter samples per volume sample (l2; thesis 3.4)",

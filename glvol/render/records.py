@@ -215,6 +215,12 @@ def lighting_effects(scene: Scene, order, options) -> dict:
             "HAS_SCATTERING": has_scattering, "HAS_GRADIENTS": has_volume_shading or has_scattering}
 
 
+def traced_shadows(scene: Scene, order, options) -> bool:
+    """Shadow rays go through the scene BVH (``shadow_geometry = "meshes"``, glsl/lib/traced_shadow.glsl):
+    the kernel casts shadow rays at all and the options ask for meshes."""
+    return options.shadow_geometry == "meshes" and lighting_effects(scene, order, options)["HAS_SHADOWS"]
+
+
 def specialization(scene: Scene, order, csg: CsgLayout, camera: Camera, options) -> dict:
     """The #define record of the ray kernel: only what this scene uses is compiled in."""
     num_volumes = sum(1 for l in order if l.is_volume)
@@ -241,6 +247,8 @@ def specialization(scene: Scene, order, csg: CsgLayout, camera: Camera, options)
         d["NUM_CSG_NODES"] = len(csg.nodes)
     if not has_shadows:
         del d["HAS_SCATTERING"]  # lib/lighting.glsl is not included
+    if traced_shadows(scene, order, options):
+        d["TRACED_SHADOWS"] = True  # absent otherwise: the kernel of the box method is unchanged
     if d["HAS_GRADIENTS"] and num_volumes:
         # Gradients from the gradient atlas (GpuScene.gradient_atlas) or by central differences.
         d["PRECOMPUTED_GRADIENTS"] = options.gradients == "precomputed"

@@ -43,6 +43,8 @@ def bind_scene_resources(gpu: GpuScene, lights, output) -> None:
     gpu.tf_table.texture.use(layout.UNITS["UNIT_TRANSFER_TABLE"])
     if gpu.gradient_atlas is not None:
         gpu.gradient_atlas.texture.use(layout.UNITS["UNIT_GRADIENT_ATLAS"])
+    if gpu.bvh is not None:  # secondary rays (glsl/lib/ray_hits.glsl); the renderer clears its counters per frame
+        gpu.bvh.bind()
     output.bind_to_image(layout.UNITS["IMAGE_UNIT_OUTPUT"], read=False, write=True)
 
 
@@ -112,7 +114,9 @@ class RenderResult:
 
     ``truncated_pixels`` counts the pixels whose image misses part of its ray: fragments beyond
     the K closest dropped (fragment lists), fragments behind layer ``max_layers`` left unpeeled
-    (depth peeling). Such a pixel is off by at most its transmittance left, ``1 - alpha``.
+    (depth peeling). Such a pixel is off by at most its transmittance left, ``1 - alpha``. Pixels
+    whose secondary (shadow) rays lost hits beyond MAX_RAY_HITS are added (an upper bound: a pixel
+    cut both ways, or in several depth-peeling layers, counts more than once).
     ``truncation`` says what was cut and how to avoid it (the text of the
     :class:`~glvol.errors.TruncatedImageWarning`); None when nothing was.
     """
@@ -135,6 +139,21 @@ def report_truncation(result: RenderResult, options: RenderOptions) -> None:
         raise TruncatedImageError(f"{result.truncation} [truncation='error']")
     # stacklevel 3: the caller of the renderer's render().
     warnings.warn(result.truncation, TruncatedImageWarning, stacklevel=3)
+
+
+def secondary_ray_truncation(gpu: GpuScene, traced: int) -> tuple:
+    """(pixels, message or None) of the frame's secondary rays (glsl/lib/ray_hits.glsl) that lost
+    hits: beyond MAX_RAY_HITS (their farthest hits), or beyond the traversal stack."""
+    if gpu.bvh is None:
+        return 0, None
+    s = gpu.bvh.read_stats()
+    cut = s["hit_overflow_invocations"] + s["stack_overflow_invocations"]
+    if not cut:
+        return 0, None
+    return cut, (f"{s['hit_overflow_invocations']} of {traced} pixels cast a shadow ray with more than "
+                 f"{layout.CONSTANTS['MAX_RAY_HITS']} boundary hits (the most {s['max_hits']}) and "
+                 f"{s['stack_overflow_invocations']} one beyond the BVH stack; their farthest hits were dropped, "
+                 "so those shadow rays miss the leaves behind them (shadow_geometry='boxes' has no such limit)")
 
 
 class SceneRenderer:

@@ -48,6 +48,7 @@ Full example
     lighting = "phong"              # or "l1" (shadow rays, thesis Eq. 3.5), "l2" (l1 + single scattering, Eq. 3.4)
     shadow_step_factor = 1.0        # > 0, shadow-ray step in units of each volume's smallest voxel edge (l1, l2)
     shadow_length = 200.0           # mm, >= 0, longest shadow ray; default: to the light / out of the scene
+    shadow_geometry = "boxes"       # or "meshes": shadow rays through the boundary meshes and CSG (a BVH)
     scatter_g = 0.3                 # Henyey-Greenstein asymmetry g in [-1, 1] (l2)
     scatter_samples = 15            # integer in 1..15, scatter samples per volume sample (l2)
     truncation = "warn"             # or "error": a frame that drops fragments (beyond K) raises instead of warning
