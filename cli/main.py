@@ -340,7 +340,15 @@ def cmd_bench(args):
         for name, doc in bench.available().items():
             print(f"{name:<14} {doc}")
         return
-    bench.run(args.name, quick=args.quick, full=args.full, json_path=args.json, backend=args.backend)
+    from cli.batch import INTERRUPTED, cluster_spec
+
+    on_dask = args.workers is not None or args.scheduler or args.scheduler_file
+    try:
+        bench.run(args.name, quick=args.quick, full=args.full, json_path=args.json, backend=args.backend,
+                  cluster=cluster_spec(args) if on_dask else None, quiet=args.quiet)
+    except KeyboardInterrupt:  # what a resumable benchmark finished is kept (its runs file)
+        print("glvol: interrupted", file=sys.stderr)
+        return INTERRUPTED
 
 
 def cmd_datasets(args):
@@ -356,6 +364,10 @@ def cmd_ad(args):
     if args.action == "emit":
         if args.file is None:  # a GlvolError: main prints it as one line and exits 2 (SystemExit escaped main)
             raise GlvolError("ad emit: name the kernel, e.g. glvol ad emit glsl/drr/drr.comp")
+        if args.mode == "tangent":
+            options = glvol.ad.TangentOptions(volume_gradient=args.volume_gradient)
+            sys.stdout.write(glvol.ad.tangent_source(Path(args.file), options))
+            return 0
         options = glvol.ad.ADOptions(volume_gradient=args.volume_gradient, partials=args.partials)
         sys.stdout.write(glvol.ad.adjoint_source(Path(args.file), options))
         return 0
@@ -454,6 +466,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--full", action="store_true", help="the thesis's full sizes")
     p.add_argument("--json", metavar="PATH", help="write the records as JSON")
     _backend_arg(p)
+    from cli.batch import add_cluster_args  # registration: its starts as Dask tasks (docs/scale.md)
+
+    add_cluster_args(p, _number, "in this process")
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("ad", help="adjoint (reverse-mode) GLSL of a kernel: glvol ad emit FILE; "
@@ -464,6 +479,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="emit: adjoint of texture() (default central)")
     p.add_argument("--partials", default="group", choices=["group", "invocation"],
                    help="emit: one gradient row per work group (default) or per invocation")
+    p.add_argument("--mode", default="adjoint", choices=["adjoint", "tangent"],
+                   help="emit: reverse mode (default) or tangent (forward) mode: outputs and their derivatives")
     p.add_argument("--check", action="store_true", help="generate: only check, exit 1 if a file is stale")
     p.set_defaults(func=cmd_ad)
 
@@ -480,8 +497,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--truth", help="ground-truth pose JSON: report the mTRE")
     p.add_argument("-o", "--output", required=True, help="result JSON")
     p.add_argument("--overlays", metavar="DIR", help="write the final DRR over each X-ray as PNG into DIR")
-    p.add_argument("--gradient", choices=["trilinear", "central", "precomputed", "numeric"], default="trilinear",
-                   help="adjoint volume gradient (AD) or numeric central differences (NA); default trilinear")
+    p.add_argument("--gradient", choices=["trilinear", "central", "precomputed", "tangent-trilinear", "tangent-gather",
+                                          "tangent-precomputed", "numeric"], default="trilinear",
+                   help="adjoint volume gradient (AD), the tangent pass (tangent-*) or numeric central differences "
+                        "(NA); default trilinear")
     p.add_argument("--levels", type=_number(int, lo=1), default=5, help="pyramid levels (default 5)")
     p.add_argument("--ct-sigma", type=_number(float, lo=0.0), default=0.0, help="Gaussian smoothing of the CT in mm (default 0)")
     p.add_argument("--target-kind", choices=["log", "raw"], default="log",
@@ -499,6 +518,10 @@ def build_parser() -> argparse.ArgumentParser:
     from cli import gallery as gallery_cli  # glvol gallery DATA... -o DIR | serve DIR (thesis Ch. 8, cli/gallery.py)
 
     gallery_cli.add_parser(sub, _number, _backend_arg)
+
+    from cli import batch as batch_cli  # glvol drr dataset ...: batch work on Dask (cli/batch.py, docs/scale.md)
+
+    batch_cli.add_parser(sub, _number, _backend_arg)
     return parser
 
 

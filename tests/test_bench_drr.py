@@ -17,8 +17,11 @@ def test_accuracy_rows_rank_the_gradients(glctx):
     finally:
         renderer.release()
     by = {(r["method"], r["h"]): r for r in rows}
-    assert len(rows) == 1 + 3 + len(bench.NA_STEPS_MM)
+    assert len(rows) == 1 + 3 + 3 + len(bench.NA_STEPS_MM)  # reference, 3 adjoints, 3 tangent passes, NA
     assert by[("AD trilinear", None)]["error"] < 1e-4
+    for mode in ("trilinear", "gather"):  # the tangent pass's exact trilinear gradient, as the adjoint's
+        assert by[(f"AD tangent-{mode}", None)]["error"] < 1e-4
+    assert by[("AD tangent-precomputed", None)]["error_own"] < 1e-4
     for mode in ("central", "precomputed"):
         r = by[(f"AD {mode}", None)]
         assert r["error_own"] < 1e-4 and r["error"] < 0.3 and r["cos"] > 0.98, r

@@ -374,7 +374,7 @@ def test_the_inverse_crime_section_sets_both_final_mtres_side_by_side():
 
     method = bench.INVERSE_CRIME_METHODS[0]
     records = [run("independent", method, f) for f in (0.2, 0.4, 9.0)] + [run("inverse crime", method, 0.01)]
-    timings = {"f": 1.0, "AD central": 2.0, "AD precomputed": 1.5, "NA": 12.0}
+    timings = {"f": 1.0, "AD central": 2.0, "AD precomputed": 1.5, "AD trilinear": 1.8, "TAN trilinear": 1.2, "NA": 12.0}
     row, = [r for r in bench.summarize(records, "case", "16x16", timings) if r["section"] == "inverse crime"]
     assert row["mtre_independent_mm"] == pytest.approx(0.3)  # the mean over the successes (< 1.5 mm)
     assert row["mtre_inverse_crime_mm"] == pytest.approx(0.01)

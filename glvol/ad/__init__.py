@@ -39,6 +39,9 @@ previous iteration's value of a variable (non-empty TBR set) unless the trip cou
 constant and <= ``max_tape`` (then that variable is taped into a local array), names
 starting with ``ad_`` or ``d_`` (reserved for the adjoint).
 
+:func:`tangent` emits the forward mode of the same subset instead: one pass that writes the
+outputs and their tangents along every differentiated component (docs/ad.md, "Tangent mode").
+
 See docs/ad.md for the transformation, the fused form and an example.
 """
 from __future__ import annotations
@@ -47,11 +50,14 @@ from pathlib import Path
 
 from ..errors import ADError
 from .adjoint import INTRINSIC_ADJOINTS, ADOptions, AdjointKernel, Param, build
-from .runtime import compile_compute, dispatch, run_adjoint, run_adjoint_rows, volume_gradient
+from .runtime import compile_compute, dispatch, run_adjoint, run_adjoint_rows, run_tangent, value_gradient, volume_gradient
 from .syntax import Kernel, parse_text
+from .tangent import VALUE_GRADIENTS, TangentKernel, TangentOptions, build_tangent
 
 __all__ = ["ADError", "ADOptions", "AdjointKernel", "Kernel", "Param", "INTRINSIC_ADJOINTS", "parse", "adjoint",
-           "adjoint_source", "emit", "compile_compute", "dispatch", "run_adjoint", "run_adjoint_rows", "volume_gradient"]
+           "adjoint_source", "emit", "compile_compute", "dispatch", "run_adjoint", "run_adjoint_rows", "volume_gradient",
+           "TangentOptions", "TangentKernel", "VALUE_GRADIENTS", "tangent", "tangent_source", "run_tangent",
+           "value_gradient"]
 
 _CACHE: dict = {}
 
@@ -99,6 +105,23 @@ def adjoint(path_or_text, options: ADOptions | None = None) -> AdjointKernel:
     if key not in _CACHE:
         _CACHE[key] = build(parse_text(text, name, files), options)
     return _CACHE[key]
+
+
+def tangent(path_or_text, options: TangentOptions | None = None) -> TangentKernel:
+    """The tangent (forward-mode) kernel of a primal and its driving metadata, cached like :func:`adjoint`."""
+    options = options or TangentOptions()
+    text, name, files, _ = _read(path_or_text)
+    from .syntax import source_sha256
+
+    key = (source_sha256(text), name, options.key())
+    if key not in _CACHE:
+        _CACHE[key] = build_tangent(parse_text(text, name, files), options)
+    return _CACHE[key]
+
+
+def tangent_source(path_or_text, options: TangentOptions | None = None) -> str:
+    """Tangent GLSL: the primal's outputs and their derivatives along every differentiated component."""
+    return tangent(path_or_text, options).source
 
 
 def adjoint_source(path_or_text, options: ADOptions | None = None) -> str:

@@ -92,6 +92,43 @@ def run_adjoint_rows(ctx, adjoint, groups, seeds: dict, uniforms=None, buffers=N
     return {p.name: rows[:, p.offset:p.offset + p.size] for p in adjoint.params}
 
 
+def run_tangent(ctx, tangent, groups, count: int, uniforms=None, buffers=None, textures=None) -> dict:
+    """Run a :class:`~glvol.ad.TangentKernel`; return {output: (values (count,), tangents (count, directions))}.
+
+    ``count`` is the number of elements of each output array read back; the output arrays are
+    allocated here (their bindings must not be in ``buffers``). Tangent column j is the derivative
+    along direction j (:attr:`TangentKernel.params` in slot order), as float64.
+    """
+    groups = tuple(int(g) for g in groups) + (1,) * (3 - len(groups))
+    kernel = tangent.output_bindings
+    bufs = dict(buffers or {})
+    n = tangent.direction_count
+    for name, binding in kernel.items():
+        bufs[binding] = max(4, 4 * count)
+        bufs[tangent.tangent_bindings[name]] = max(4, 4 * count * n)
+    read = tuple(kernel.values()) + tuple(tangent.tangent_bindings[name] for name in kernel)
+    out = dispatch(ctx, tangent.source, groups, uniforms, bufs, textures, read=read)
+    return {name: (out[b][:count].astype(np.float64),
+                   out[tangent.tangent_bindings[name]][:count * n].reshape(count, n).astype(np.float64))
+            for name, b in kernel.items()}
+
+
+def value_gradient(data) -> np.ndarray:
+    """RGBA texels for the tangent mode's ``volume_gradient="precomputed"``: RGB = :func:`volume_gradient`, A = data.
+
+    Parameters
+    ----------
+    data : (D, H, W) float array, ``data[z, y, x]`` as uploaded to the sampler3D.
+
+    Returns
+    -------
+    (D, H, W, 4) float32, to upload as an RGBA32F texture (one fetch gives the filtered value and
+    gradient; the adjoint's "precomputed" mode reads its RGB alike).
+    """
+    g = volume_gradient(data)
+    return np.concatenate([g, np.asarray(data, dtype=np.float32)[..., None]], axis=-1)
+
+
 def volume_gradient(data) -> np.ndarray:
     """Gradient volume for ``volume_gradient="precomputed"``.
 

@@ -33,6 +33,8 @@ BENCHMARKS = {
     "access": ("glvol.bench.access", "path safety (thesis 6.3): brute-force kernel vs fast method vs numpy reference "
                "against target size and output grid; accuracy against time for step, spacing, margin and the fast "
                "method's knobs; the chest-CT liver case's path-safety stage"),
+    "scale": ("glvol.bench.scale", "batch work on Dask: DRRs per second and registrations per minute on 1 process, "
+              "1 and 2 local workers, the scheduler's overhead per task (docs/scale.md)"),
     "raytrace": ("glvol.bench.raytrace", "secondary rays (thesis 2.1): BVH build time and memory against triangle "
                  "count (20k-1M), GPU hit queries against the numpy reference; L1 shadows through boxes vs "
                  "boundary meshes + CSG, frame time and error against the float64 reference"),
@@ -45,8 +47,10 @@ def available() -> dict:
     return {name: doc for name, (_, doc) in BENCHMARKS.items()}
 
 
-def run(name: str, quick: bool = False, full: bool = False, json_path=None, backend=None) -> list:
-    """Run benchmark ``name``; returns its records (and writes/prints them)."""
+def run(name: str, quick: bool = False, full: bool = False, json_path=None, backend=None, cluster=None,
+        quiet: bool = False) -> list:
+    """Run benchmark ``name``; returns its records (and writes/prints them). ``cluster`` (a
+    :class:`glvol.batch.cluster.ClusterSpec`) and ``quiet`` go to the benchmarks that run batches."""
     from ..errors import GlvolError
     from .report import print_table, write_json
 
@@ -55,7 +59,12 @@ def run(name: str, quick: bool = False, full: bool = False, json_path=None, back
     if quick and full:
         raise GlvolError("--quick and --full exclude each other")
     module = importlib.import_module(BENCHMARKS[name][0])
-    extra = {"json_path": json_path} if "json_path" in inspect.signature(module.run).parameters else {}
+    parameters = inspect.signature(module.run).parameters
+    extra = {"json_path": json_path} if "json_path" in parameters else {}
+    if cluster is not None and "cluster" not in parameters:
+        raise GlvolError(f"glvol bench {name} runs in this process only; --workers, --scheduler and --scheduler-file "
+                         "apply to: registration (glvol bench scale starts its own clusters)")
+    extra.update({k: v for k, v in (("cluster", cluster), ("quiet", quiet)) if k in parameters and v})
     records, columns = module.run(quick=quick, full=full, backend=backend, **extra)
     title = f"glvol bench {name}" + (" --quick" if quick else " --full" if full else "")
     if isinstance(columns, dict):  # one table per section

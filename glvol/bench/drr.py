@@ -9,8 +9,14 @@ the truth, log target rendered at the truth; medians of interleaved runs, see :f
   adjoint pass), with the volume gradient "central" (on the fly), "precomputed" (gradient
   texture) and "trilinear";
 * ``na_ms``: E and dE/dx by central differences on the GPU (1 + 12 evaluations of E);
+* ``ad_tangent_<mode>_ms``: E and dE/dx by the tangent pass (DRR and its six pose tangents in
+  one generated forward-mode kernel, NCC, one reduction; docs/drr.md, "Tangent mode"), with the
+  volume gradient "trilinear" (exact, 8 texel fetches), "gather" (the same exact gradient from 2
+  textureGather of a 2D-array copy of μ) and "precomputed" (one RGBA fetch);
 * ``ad_over_f`` = ad_central_ms / f_ms and ``na_over_ad`` = na_ms / ad_central_ms (the
-  thesis's AD/f 4.98–5.63 and NA/AD 2.1–2.4), and the same for "precomputed".
+  thesis's AD/f 4.98–5.63 and NA/AD 2.1–2.4), and the same for "precomputed", AD/f for
+  "trilinear", and ``ad_over_f_tangent_<mode>``, ``na_over_ad_tangent_<mode>`` for the tangent
+  pass (the issue's AD/f ≤ 2, NA/AD ≥ 6), all from the same interleaved rounds.
 
 Sizes: ``--quick`` 64³ and 128³ at 64² and 128² (d = voxel); default 128³ and 256³ at 128² and
 256², d = voxel and voxel / 2; ``--full`` adds 512² detectors and the chest CT of
@@ -53,7 +59,7 @@ import numpy as np
 
 from ..drr import AttenuationVolume, CArm, Pose, carm_orientation, drr, ncc, simulate_xray
 from ..drr import contributions
-from ..drr.gpu import DrrRenderer
+from ..drr.gpu import SAME_GRADIENT_AS, DrrRenderer
 from ..gl.context import shared_context
 from ..phantoms import pelvis_ct
 
@@ -61,7 +67,12 @@ TIMING_COLUMNS = [("volume", "volume"), ("detector", "detector"), ("step_mm", "d
            ("f_ms", "f = E ms"), ("ad_central_ms", "AD central ms"), ("ad_precomputed_ms", "AD precomp. ms"),
            ("ad_trilinear_ms", "AD trilin. ms"), ("na_ms", "NA ms"), ("ad_over_f", "AD/f"),
            ("na_over_ad", "NA/AD"), ("ad_over_f_precomputed", "AD/f precomp."),
-           ("na_over_ad_precomputed", "NA/AD precomp.")]
+           ("na_over_ad_precomputed", "NA/AD precomp."), ("ad_over_f_trilinear", "AD/f trilin."),
+           ("ad_tangent_trilinear_ms", "TAN trilin. ms"), ("ad_tangent_gather_ms", "TAN gather ms"),
+           ("ad_tangent_precomputed_ms", "TAN precomp. ms"),
+           ("ad_over_f_tangent_trilinear", "TAN/f trilin."), ("na_over_ad_tangent_trilinear", "NA/TAN trilin."),
+           ("ad_over_f_tangent_gather", "TAN/f gather"), ("na_over_ad_tangent_gather", "NA/TAN gather"),
+           ("ad_over_f_tangent_precomputed", "TAN/f precomp."), ("na_over_ad_tangent_precomputed", "NA/TAN precomp.")]
 ACCURACY_COLUMNS = [("volume", "volume"), ("detector", "detector"), ("step_mm", "d mm"), ("method", "method"),
                     ("h", "h mm"), ("error", "error vs float64"), ("error_own", "vs own float64"), ("cos", "cos"),
                     ("ms", "ms"), ("over_f", "ms / f")]
@@ -121,7 +132,8 @@ def case(renderer: DrrRenderer, view: CArm, step: float, repeats: int) -> dict:
 
     methods = {"drr_ms": drr_kernel, "f_ms": evaluate(None), "ad_central_ms": evaluate("central"),
                "ad_precomputed_ms": evaluate("precomputed"), "ad_trilinear_ms": evaluate("trilinear"),
-               "na_ms": evaluate("numeric")}
+               "ad_tangent_trilinear_ms": evaluate("tangent-trilinear"), "ad_tangent_gather_ms": evaluate("tangent-gather"),
+               "ad_tangent_precomputed_ms": evaluate("tangent-precomputed"), "na_ms": evaluate("numeric")}
     times = {k: [] for k in methods}
     for fn in methods.values():
         fn()  # warm-up: compiles, first-touch of textures
@@ -136,6 +148,10 @@ def case(renderer: DrrRenderer, view: CArm, step: float, repeats: int) -> dict:
     out["na_over_ad"] = out["na_ms"] / out["ad_central_ms"]
     out["ad_over_f_precomputed"] = out["ad_precomputed_ms"] / out["f_ms"]
     out["na_over_ad_precomputed"] = out["na_ms"] / out["ad_precomputed_ms"]
+    out["ad_over_f_trilinear"] = out["ad_trilinear_ms"] / out["f_ms"]
+    for mode in ("trilinear", "gather", "precomputed"):
+        out[f"ad_over_f_tangent_{mode}"] = out[f"ad_tangent_{mode}_ms"] / out["f_ms"]
+        out[f"na_over_ad_tangent_{mode}"] = out["na_ms"] / out[f"ad_tangent_{mode}_ms"]
     return out
 
 
@@ -176,9 +192,11 @@ def accuracy(renderer: DrrRenderer, view: CArm, step: float, repeats: int) -> li
     _, f_ms = timed(gradient=None)
     rows = [{"method": "float64 numpy (reference)", "h": None, "error": 0.0, "error_own": None, "cos": 1.0,
              "ms": reference_ms, "over_f": reference_ms / f_ms}]
-    for mode in ("central", "precomputed", "trilinear"):
+    for mode in ("central", "precomputed", "trilinear", "tangent-trilinear", "tangent-gather", "tangent-precomputed"):
         result, ms = timed(gradient=mode)
-        own = exact if mode == "trilinear" else contributions.gradient(volume, views, targets, pose, step, mode)
+        volume_gradient = SAME_GRADIENT_AS.get(mode, mode)
+        own = exact if volume_gradient == "trilinear" else contributions.gradient(volume, views, targets, pose, step,
+                                                                                  volume_gradient)
         error, cos = _errors(result.gradient, exact)
         rows.append({"method": f"AD {mode}", "h": None, "error": error, "error_own": _errors(result.gradient, own)[0],
                      "cos": cos, "ms": ms, "over_f": ms / f_ms})

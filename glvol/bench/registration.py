@@ -18,14 +18,16 @@ The experiment of thesis 5.5 on simulated X-rays, so that the error is known exa
    after van de Kraats on 1000 points in a 10 cm cube at the CT centre).
 3. Every start registered by each of :data:`REGISTRATION_METHODS` on the same optimizer (nlopt
    L-BFGS, five-level pyramids): **AD** (gradient by the generated adjoint, volume gradient
-   "central" as in the thesis), **AD trilinear** (the exact derivative of the trilinear samples)
+   "central" as in the thesis), **AD trilinear** (the exact derivative of the trilinear samples),
+   **TAN trilinear** (the same gradient by the tangent pass, ``"tangent-gather"``, docs/drr.md)
    and **NA** (central differences of E on the GPU). Success: final mTRE < 1.5 mm.
 4. Tables (twins of thesis Tables 5.1–5.3, on the independent targets; Table 5.1 also on the
    inverse-crime ones): final mTRE of the successful runs, success %,
    capture range (largest initial mTRE up to which ≥ 90 % succeed), the share below 1 mm of
    the starts within 10 mm; mean gradient time (one E-and-gradient evaluation on the finest
    level during the runs), mean registration time, their NA/AD ratios and AD/f; and the
-   gradient methods timed at one pose (NA, AD central, AD precomputed, f = one evaluation of E),
+   gradient methods timed at one pose (NA, AD central, AD precomputed, AD trilinear, TAN trilinear,
+   f = one evaluation of E),
    absolute and relative to f. The scatter plot of initial vs final mTRE with the success curve
    (Figures 5.3–5.4) is written as ``registration_scatter.png`` next to ``--json``.
 5. Peer: DiffDRR's autograd gradient driven by the same nlopt L-BFGS needs torch; it is
@@ -34,6 +36,9 @@ The experiment of thesis 5.5 on simulated X-rays, so that the error is known exa
 Resumable: every registration is appended as one JSON line to ``<json stem>.runs.jsonl``
 next to ``--json`` (default ``results/registration.runs.jsonl``) and skipped on a rerun with
 the same configuration (a hash of it is stored with each line); progress is printed per run.
+The registrations are tasks (:func:`register_start`) of :func:`glvol.batch.run_tasks`: in this
+process by default, on a Dask cluster with ``--workers N``, ``--scheduler`` or ``--scheduler-file``
+(docs/scale.md).
 
 Sizes: ``--quick`` the pelvis phantom 32³ at 8 mm, 32² views, 4 bins × 1 start (51 s here);
 default the chest CT (``glvol.datasets.volume("chest_ct")``, 512 × 512 × 133) block-averaged by
@@ -85,6 +90,8 @@ COLUMNS = {
                   ("ad_over_f", "AD/f")],
     "Table 5.3": [("dataset", "dataset"), ("method", "gradient"), ("time_s", "time s"), ("relative_to_f", "relative to f")],
     "peer": [("peer", "peer"), ("status", "status"), ("reason", "reason")],
+    "failed run": [("targets", "targets"), ("method", "method"), ("start", "start"), ("worker", "worker"),
+                   ("error", "error")],
 }
 
 #: Views of the experiment: (primary, secondary) C-arm angles in degrees (carm_orientation).
@@ -226,9 +233,11 @@ def _load_runs(path: Path) -> dict:
 
 
 def _gradient_timings(problem: Registration, pose: Pose, repeats: int) -> dict:
-    """Seconds per call at the finest level: f, AD central, AD precomputed, NA (interleaved, medians)."""
+    """Seconds per call at the finest level: f, AD central / precomputed / trilinear, TAN trilinear, NA (interleaved,
+    medians)."""
     renderer, level = problem.renderers[-1], problem.levels[-1]
-    methods = {"f": None, "AD central": "central", "AD precomputed": "precomputed", "NA": "numeric"}
+    methods = {"f": None, "AD central": "central", "AD precomputed": "precomputed", "AD trilinear": "trilinear",
+               "TAN trilinear": "tangent-gather", "NA": "numeric"}
     times = {k: [] for k in methods}
     for g in methods.values():
         renderer.similarity(level.carms, level.xrays, pose, gradient=g)  # warm-up
@@ -250,8 +259,74 @@ def runs_of(methods=None) -> list:
             + [("inverse crime", m) for m in INVERSE_CRIME_METHODS if m in methods])
 
 
-def experiment(config: dict, glctx, runs_path, progress: bool = True) -> list:
-    """Run (or resume) the experiment of a configuration; returns the records of every section."""
+@dataclass(frozen=True, eq=False)
+class Study:
+    """What every registration task of a study shares (sent once to each worker): the case, the pyramid
+    options and the configuration's hash."""
+
+    case: Case
+    levels: int
+    ct_sigma_mm: float
+    digest: str
+    backend: str | None = None
+
+
+@dataclass(frozen=True)
+class StartTask:
+    """One registration of a study: start ``start`` (x0, in initial-mTRE bin ``bin``) by ``method`` on ``targets``."""
+
+    key: str
+    targets: str
+    method: str
+    start: int
+    bin: int
+    x0: tuple
+
+    def describe(self) -> dict:
+        return {"targets": self.targets, "method": self.method, "start": self.start, "x0": list(self.x0)}
+
+
+def register_start(study: Study, task: StartTask) -> dict:
+    """Register one start (a batch task, pure but for its times); returns its record (a line of the runs file)."""
+    from ..batch.worker import run_gl
+
+    return run_gl(_register_start, study, task)
+
+
+def _register_start(study: Study, task: StartTask) -> dict:
+    from ..batch.worker import gl_context, scene_resource
+
+    case = study.case
+    options = RegistrationOptions(gradient=REGISTRATION_METHODS[task.method], levels=study.levels,
+                                  ct_sigma_mm=study.ct_sigma_mm)
+    problem = scene_resource(("registration", study.digest, task.targets, task.method),
+                             lambda: Registration(case.volume, case.targets[task.targets], case.views, options,
+                                                  gl_context(study.backend)))
+    try:
+        result = problem.run(case.truth.with_x(np.asarray(task.x0)), case.truth)
+        status = "ok"
+    except RegistrationError as exc:  # a NaN gradient: recorded as a failed run
+        result, status = exc.result, f"stopped: {exc}"
+    return {"key": task.key, "config": study.digest, "dataset": case.label, "targets": task.targets,
+            "projector": case.projector if task.targets == "independent" else "glvol", "method": task.method,
+            "start": task.start, "bin": task.bin, "x0": list(task.x0),
+            "initial_mtre_mm": result.initial_mtre_mm, "final_mtre_mm": result.final_mtre_mm,
+            "time_s": result.time_s, "evaluations": result.evaluations,
+            "evaluation_time_s": result.evaluation_time_s,
+            "e_per_level": [lv.e_final for lv in result.levels], "status": status}
+
+
+def experiment(config: dict, glctx, runs_path, progress: bool = True, cluster=None, backend=None) -> list:
+    """Run (or resume) the experiment of a configuration; returns the records of every section.
+
+    The registrations are tasks (:func:`register_start`) of :func:`glvol.batch.run_tasks`: in this process
+    (``cluster`` None, the default), or on a :class:`glvol.batch.cluster.Cluster`'s workers. Each finished
+    run is appended to ``runs_path`` as it arrives; a run that raises is reported (section "failed run")
+    and retried by the next resume; Ctrl-C keeps the finished runs and raises KeyboardInterrupt.
+    """
+    from ..batch import Progress, run_tasks
+    from ..batch.worker import release_scenes
+
     runs_path = Path(runs_path)
     runs_path.parent.mkdir(parents=True, exist_ok=True)
     done = _load_runs(runs_path)
@@ -262,40 +337,40 @@ def experiment(config: dict, glctx, runs_path, progress: bool = True) -> list:
     points = roi_points(roi_centre(vol))
     starts = sample_starts(truth, config["edges_mm"], config["per_bin"], config["seed"], points=points)
     plan = runs_of(config.get("methods"))  # a configuration may name fewer methods (a short study)
+    keys = [(f"{digest}|{targets}|{method}|{i}", targets, method, i) for targets, method in plan
+            for i in range(len(starts.x))]
+    tasks = [StartTask(key, targets, method, i, int(starts.bin[i]), tuple(float(v) for v in starts.x[i]))
+             for key, targets, method, i in keys if key not in done]
+    in_process = getattr(cluster, "client", None) is None
+    study = Study(case, config["levels"], config["ct_sigma_mm"], digest,  # in this process: glctx's backend
+                  backend if in_process else cluster.spec.backend)
     records, problems = [], {}
-    total = len(plan) * len(starts.x)
-    count = 0
+    total, count = len(keys), [len(keys) - len(tasks)]
+
+    def keep(task, rec):
+        done[task.key] = rec
+        count[0] += 1
+        with runs_path.open("a") as f:
+            f.write(json.dumps(rec) + "\n")
+        bar.write(f"[{task.targets}, {task.method} {count[0]}/{total}] start {task.start}: mTRE "
+                  f"{rec['initial_mtre_mm']:.2f} -> {rec['final_mtre_mm']:.3f} mm, {rec['time_s']:.1f} s, "
+                  f"{rec['evaluations']} evaluations")
+
     try:
-        for targets, method in plan:
-            options = RegistrationOptions(gradient=REGISTRATION_METHODS[method], levels=config["levels"],
-                                          ct_sigma_mm=config["ct_sigma_mm"])
-            for i, x0 in enumerate(starts.x):
-                count += 1
-                key = f"{digest}|{targets}|{method}|{i}"
-                if key in done:
-                    rec = done[key]
-                else:
-                    if (targets, method) not in problems:
-                        problems[targets, method] = Registration(vol, case.targets[targets], views, options, glctx)
-                    try:
-                        result = problems[targets, method].run(truth.with_x(x0), truth)
-                        status = "ok"
-                    except RegistrationError as exc:  # a NaN gradient: recorded as a failed run
-                        result, status = exc.result, f"stopped: {exc}"
-                    rec = {"key": key, "config": digest, "dataset": label, "targets": targets,
-                           "projector": case.projector if targets == "independent" else "glvol", "method": method,
-                           "start": i, "bin": int(starts.bin[i]), "x0": x0.tolist(),
-                           "initial_mtre_mm": result.initial_mtre_mm, "final_mtre_mm": result.final_mtre_mm,
-                           "time_s": result.time_s, "evaluations": result.evaluations,
-                           "evaluation_time_s": result.evaluation_time_s,
-                           "e_per_level": [lv.e_final for lv in result.levels], "status": status}
-                    with runs_path.open("a") as f:
-                        f.write(json.dumps(rec) + "\n")
-                    if progress:
-                        print(f"[{targets}, {method} {count}/{total}] start {i}: mTRE {rec['initial_mtre_mm']:.2f} -> "
-                              f"{rec['final_mtre_mm']:.3f} mm, {rec['time_s']:.1f} s, {rec['evaluations']} evaluations",
-                              file=sys.stderr, flush=True)
-                records.append(dict(rec, section="run"))
+        with Progress(len(tasks), "glvol bench registration", "auto" if progress else "quiet",
+                      unit="registrations") as bar:
+            batch = run_tasks(register_start, tasks, cluster=cluster, shared=(study,), describe=StartTask.describe,
+                              on_result=keep, progress=bar)
+        if in_process:
+            release_scenes(lambda key: key[0] == "registration")  # this process's GPU memory, as before
+        if batch.interrupted:
+            print(f"glvol bench registration: interrupted; {count[0]} of {total} runs kept in {runs_path}, rerun "
+                  "to resume", file=sys.stderr)
+            raise KeyboardInterrupt
+        records += [dict(done[key], section="run") for key, *_ in keys if key in done]
+        records += [dict(f.task, section="failed run", error=f.error, worker=f.worker) for f in batch.failures]
+        records.append({"section": "batch", "registrations": len(batch.results), "failed": len(batch.failures),
+                        "elapsed_s": batch.elapsed_s, "cluster": getattr(cluster, "description", "this process")})
         timing_key = ("independent", "AD")
         if timing_key not in problems:
             problems[timing_key] = Registration(vol, case.targets["independent"], views,
@@ -313,7 +388,10 @@ def experiment(config: dict, glctx, runs_path, progress: bool = True) -> list:
 #: registration variants: method -> gradient mode. "AD" is the thesis's (the adjoint with
 #: central-difference volume gradients); "AD trilinear" differentiates the trilinear
 #: interpolation exactly; "NA" is central differences of E.
-REGISTRATION_METHODS = {"AD": "central", "AD trilinear": "trilinear", "NA": "numeric"}
+#: "TAN trilinear" is the same gradient as "AD trilinear" by the tangent pass (forward mode fused with
+#: the DRR, texels by textureGather; docs/drr.md "Tangent mode").
+REGISTRATION_METHODS = {"AD": "central", "AD trilinear": "trilinear", "TAN trilinear": "tangent-gather",
+                        "NA": "numeric"}
 
 
 def _table_51(mine: list, label: str, targets: str, method: str) -> dict:
@@ -368,7 +446,7 @@ def summarize(records: list, label: str, xray_size: str, timings: dict) -> list:
                         "registration_s": t52["NA"]["registration_s"] / t52["AD"]["registration_s"],
                         "evaluations": t52["NA"]["evaluations"] / t52["AD"]["evaluations"]}
     out += list(t52.values())
-    for method in ("NA", "AD central", "AD precomputed", "f"):
+    for method in ("NA", "AD central", "AD precomputed", "AD trilinear", "TAN trilinear", "f"):
         out.append({"section": "Table 5.3", "dataset": label, "method": method, "time_s": timings[method],
                     "relative_to_f": timings[method] / timings["f"]})
     missing = [m for m in ("torch", "diffdrr") if importlib.util.find_spec(m) is None]
@@ -377,14 +455,24 @@ def summarize(records: list, label: str, xray_size: str, timings: dict) -> list:
     return out
 
 
-def run(quick=False, full=False, backend=None, json_path=None):
+def run(quick=False, full=False, backend=None, json_path=None, cluster=None, quiet=False):
+    """The study of ``config_for(quick, full)``; its registrations on ``cluster`` (a
+    :class:`glvol.batch.cluster.ClusterSpec`) when given, else in this process."""
     glctx = shared_context(backend)
     glctx.make_current()
     config = config_for(quick, full)
     base = Path(json_path) if json_path else Path("results") / "registration.json"
     runs_path = base.with_name(base.stem + ".runs.jsonl")
     print(f"glvol bench registration: {config['label']}, runs appended to {runs_path}", file=sys.stderr)
-    return experiment(config, glctx, runs_path), COLUMNS
+    if cluster is None:
+        return experiment(config, glctx, runs_path, progress=not quiet, backend=backend), COLUMNS
+    from dataclasses import replace
+
+    from ..batch.cluster import open_cluster
+
+    with open_cluster(replace(cluster, backend=cluster.backend or backend)) as opened:
+        print(f"glvol bench registration: {opened.description}", file=sys.stderr)
+        return experiment(config, glctx, runs_path, progress=not quiet, cluster=opened, backend=backend), COLUMNS
 
 
 def plot(records: list, out_dir) -> list:

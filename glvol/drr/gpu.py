@@ -10,6 +10,13 @@ Pass order of :meth:`DrrRenderer.similarity`, per view i (E = Σ_i D(I_i, J_i), 
    of the volume per ray, the forward sum is not recomputed), whose per-work-group rows add
    up to dD_i/dx.
 
+With a tangent mode (``"tangent-trilinear"``, ``"tangent-gather"``, ``"tangent-precomputed"``) steps 1 and 4
+fuse instead:
+the generated tangent kernel of drr.comp (:func:`glvol.ad.tangent`, forward mode) writes I_i, Ω and,
+per pixel, dI_p/dx_k and dω_p/dx_k for the six pose parameters in one traversal; after step 2,
+``glsl/drr/ncc_tangent.comp`` sums dD/dI_p · dI_p/dx_k + dD/dω_p · dω_p/dx_k over the pixels (no
+seed buffer, no second traversal of the volume; docs/drr.md, "Tangent mode").
+
 The volume is one R32F 3D texture of μ (mm⁻¹), not the renderer's 16-bit atlas: the
 adjoint's ``texture()`` registry (``glsl/ad/volume_gradient.glsl``) assumes one
 single-channel sampler with clamp-to-edge at the volume's own border, which a packed atlas
@@ -21,7 +28,11 @@ Volume-gradient modes of the adjoint (:data:`GRADIENT_MODES`, see docs/ad.md): `
 (central differences of the filtered μ on the fly, the thesis' choice), ``"precomputed"``
 (an RGBA32F gradient texture from :func:`glvol.ad.volume_gradient`), ``"trilinear"`` (the
 exact derivative of the trilinear interpolant: matches finite differences of the
-discretization), and ``"numeric"`` (central differences of E on the GPU, 12 evaluations).
+discretization), and ``"numeric"`` (central differences of E on the GPU, 12 evaluations). The
+tangent modes form the gradient of "trilinear" (``"tangent-trilinear"``: 8 texel fetches per sample;
+``"tangent-gather"``: 2 textureGather of an R32F 2D-array copy of μ, the same numbers) or of
+"precomputed" (``"tangent-precomputed"``: one fetch of the RGBA texture, μ in its A channel);
+:data:`SAME_GRADIENT_AS`.
 """
 from __future__ import annotations
 
@@ -39,10 +50,21 @@ from .carm import CArm
 from .pose import Pose
 from .reference import DEFAULT_GRADIENT_STEPS, OMEGA_RIM_VOXELS, TARGET_KINDS, views_and_targets
 
-__all__ = ["DrrRenderer", "GpuDRR", "GradientContributions", "Similarity", "similarity", "GRADIENT_MODES", "GPU_FLAT_RELATIVE_TOLERANCE"]
+__all__ = ["DrrRenderer", "GpuDRR", "GradientContributions", "Similarity", "similarity", "GRADIENT_MODES", "GPU_FLAT_RELATIVE_TOLERANCE",
+           "TANGENT_MODES", "SAME_GRADIENT_AS"]
 
-#: Ways :meth:`DrrRenderer.similarity` forms dE/dx: the adjoint's three volume gradients, or numerically.
-GRADIENT_MODES = ("central", "precomputed", "trilinear", "numeric")
+#: Ways :meth:`DrrRenderer.similarity` forms dE/dx: the adjoint's three volume gradients, the tangent
+#: pass with two of them (forward mode fused with the DRR, then one reduction), or numerically.
+GRADIENT_MODES = ("central", "precomputed", "trilinear", "tangent-trilinear", "tangent-gather", "tangent-precomputed",
+                  "numeric")
+#: The tangent modes -> their volume gradient (glvol.ad.TangentOptions.volume_gradient): "trilinear" and
+#: "gather" both give the gradient of the adjoint's "trilinear" (8 texel fetches, or 2 textureGather of a
+#: 2D-array copy of μ), "precomputed" that of the adjoint's "precomputed".
+TANGENT_MODES = {"tangent-trilinear": "trilinear", "tangent-gather": "gather", "tangent-precomputed": "precomputed"}
+#: The adjoint mode whose gradient (of the same discretization) each tangent mode forms.
+SAME_GRADIENT_AS = {"tangent-trilinear": "trilinear", "tangent-gather": "trilinear", "tangent-precomputed": "precomputed"}
+#: Pose parameters = directions of the tangent kernel (glsl/drr/ncc_tangent.comp's DRR_DIRECTIONS).
+POSE_DIRECTIONS = 6
 #: An image is flat over Ω (NCC undefined) when its standard deviation over Ω is at most this times
 #: its RMS value (float32 pixels: a looser bound than the float64 reference's 1e-12).
 GPU_FLAT_RELATIVE_TOLERANCE = 1e-6
@@ -157,7 +179,7 @@ class DrrRenderer:
     method                      what
     ==========================  ===============================================================
     ``render``                  the DRR I and Ω of one view (Alg. 3)
-    ``similarity``              E(x) over views, with dE/dx by the adjoint or numerically
+    ``similarity``              E(x) over views and dE/dx (adjoint, tangent pass or numeric)
     ``gradient_contributions``  one view's per-pixel dD/dx_k before the reduction (Fig. 5.2)
     ``release``                 free the textures and buffers
     ==========================  ===============================================================
@@ -191,6 +213,7 @@ class DrrRenderer:
         self._texels = np.ascontiguousarray(sampled.mu.transpose(2, 1, 0), dtype=np.float32)  # (nz, ny, nx)
         self.mu_texture = self._texture3d(self._texels, 1)
         self.gradient_texture = None  # RGBA32F, made on first use of "precomputed"
+        self.layers_texture = None  # R32F 2D array of μ's slices, made on first use of "tangent-gather"
         self._voxel_from_volume = np.linalg.inv(sampled.object_from_voxel)
         self._omega_box = volume.box_in_air_border()  # Ω: the rays that reach into the CT's own box
         self._buffers = {}
@@ -211,14 +234,26 @@ class DrrRenderer:
 
     def _gradient(self):
         """The RGBA32F gradient texture of "precomputed" (RGB = d μ / d p_tex; RGBA: 15 % faster than RGB
-        on llvmpipe)."""
+        on llvmpipe), with μ itself in A (:func:`glvol.ad.value_gradient`): the tangent mode's one fetch
+        of value and gradient; the adjoint reads RGB only."""
         if self.gradient_texture is None:
-            from ..ad import volume_gradient
+            from ..ad import value_gradient
 
-            g = volume_gradient(self._texels)  # (nz, ny, nx, 3)
-            rgba = np.concatenate([g, np.zeros(g.shape[:3] + (1,), dtype=np.float32)], axis=-1)
-            self.gradient_texture = self._texture3d(rgba, 4)
+            self.gradient_texture = self._texture3d(value_gradient(self._texels), 4)  # (nz, ny, nx, 4)
         return self.gradient_texture
+
+    def _layers(self):
+        """μ as an R32F 2D-array texture, layer k = slice z = k (NEAREST, CLAMP_TO_EDGE): the 2 textureGather
+        per sample of "tangent-gather" (glsl/ad/value_gradient.glsl); 4 more bytes per voxel."""
+        if self.layers_texture is None:
+            import moderngl
+
+            nz, ny, nx = self._texels.shape
+            tex = self.glctx.ctx.texture_array((nx, ny, nz), 1, self._texels.tobytes(), dtype="f4")
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            tex.repeat_x = tex.repeat_y = False  # CLAMP_TO_EDGE
+            self.layers_texture = tex
+        return self.layers_texture
 
     def _program(self, entry: str):
         """A compiled kernel under glsl/ (assembled and compiled once per renderer)."""
@@ -245,11 +280,12 @@ class DrrRenderer:
 
     def release(self) -> None:
         """Free the GPU textures and buffers."""
-        for obj in [self.mu_texture, self.gradient_texture, self._partials, *self._buffers.values()]:
+        for obj in [self.mu_texture, self.gradient_texture, self.layers_texture, self._partials,
+                    *self._buffers.values()]:
             if obj is not None:
                 obj.release()
         self._buffers, self._pixels, self._partials = {}, 0, None
-        self.mu_texture = self.gradient_texture = None
+        self.mu_texture = self.gradient_texture = self.layers_texture = None
 
     # ---- the DRR kernel ----------------------------------------------------------------------
 
@@ -369,14 +405,18 @@ class DrrRenderer:
         return {"ncc": float(np.clip(r, -1.0, 1.0)), "r": float(r), "n": n, "s_ii": s_ii, "s_jj": s_jj,
                 "mean_i": mi + s_i / n, "mean_j": mj + s_j / n}
 
+    @staticmethod
+    def _seed_coefficients(stats: dict, sign: float) -> dict:
+        """coef_i, coef_j, coef_jj of the closed-form seeds (glsl/drr/ncc_seed.comp, ncc_tangent.comp)."""
+        return {"coef_j": float(sign / np.sqrt(stats["s_ii"] * stats["s_jj"])),
+                "coef_i": float(-sign * stats["r"] / stats["s_ii"]),
+                "coef_jj": float(-sign * stats["r"] / stats["s_jj"])}
+
     def _seed(self, target_buffer, pixels: int, stats: dict, sign: float):
         """Write dD/dI_p and dD/dω_p (closed forms of the weighted Eq. 5.4's derivatives) into the seed buffer."""
         program = self._program("drr/ncc_seed.comp")
-        coef_j = sign / np.sqrt(stats["s_ii"] * stats["s_jj"])
-        coef_i = -sign * stats["r"] / stats["s_ii"]
-        coef_jj = -sign * stats["r"] / stats["s_jj"]
         set_uniforms(program, {"pixel_count": pixels, "mean_i": stats["mean_i"], "mean_j": stats["mean_j"],
-                               "coef_i": float(coef_i), "coef_j": float(coef_j), "coef_jj": float(coef_jj),
+                               **self._seed_coefficients(stats, sign),
                                "weight_seed_offset": self._weight_seed_offset(pixels)})
         self._bind_ncc(target_buffer)
         self._buffers["seed"].bind_to_storage_buffer(layout.BINDINGS["BINDING_DRR_SEED"])
@@ -430,6 +470,72 @@ class DrrRenderer:
             image = rows.reshape(groups[1] * tile, groups[0] * tile, adj.param_count)[:carm.height, :carm.width]
             return np.moveaxis(image[..., order].astype(np.float64), -1, 0)
         return rows.astype(np.float64).sum(axis=0)[order]
+
+    # ---- the tangent pass -------------------------------------------------------------------
+
+    def tangent_kernel(self, mode: str = "trilinear"):
+        """The :class:`glvol.ad.TangentKernel` of drr.comp for a volume-gradient ``mode`` (cached)."""
+        import glvol.ad as ad
+
+        return ad.tangent(GLSL_ROOT / DRR_KERNEL, ad.TangentOptions(volume_gradient=mode))
+
+    def _tangent_buffer(self):
+        """dI_p/dx_k then, from :meth:`_weight_seed_offset` of 6 × pixels, dω_p/dx_k (ncc_tangent.comp)."""
+        if "tangent" not in self._buffers:
+            n = POSE_DIRECTIONS * self._pixels
+            self._buffers["tangent"] = self.glctx.ctx.buffer(reserve=4 * (self._weight_seed_offset(n) + n))
+        return self._buffers["tangent"]
+
+    def _tangent_forward(self, carm: CArm, pose: Pose, step: float, mode: str) -> dict:
+        """The tangent kernel for one view: I, Ω into the image and mask buffers, their tangents into
+        :meth:`_tangent_buffer`; returns the uniforms."""
+        import glvol.ad as ad
+
+        key = ("tangent", mode)
+        if key not in self._programs:
+            tk = self.tangent_kernel(mode)
+            if tk.direction_count != POSE_DIRECTIONS:
+                raise SimilarityError(f"tangent kernel of {DRR_KERNEL}: {tk.direction_count} directions, "
+                                      f"glsl/drr/ncc_tangent.comp sums {POSE_DIRECTIONS}")
+            self._programs[key] = (tk, ad.compile_compute(self.glctx, tk.source, f"glsl/{DRR_KERNEL} tangent ({mode})"))
+        tk, program = self._programs[key]
+        uniforms = self._uniforms(carm, pose, step)
+        set_uniforms(program, uniforms)
+        self.mu_texture.use(location=layout.UNITS["UNIT_DRR_MU"])
+        for sampler in tk.gradient_samplers.values():
+            (self._layers() if mode == "gather" else self._gradient()).use(location=layout.UNITS["UNIT_DRR_GRADIENT"])
+            set_uniforms(program, {sampler: layout.UNITS["UNIT_DRR_GRADIENT"]})
+        self._buffers["image"].bind_to_storage_buffer(tk.output_bindings["drr"])
+        self._buffers["mask"].bind_to_storage_buffer(tk.output_bindings["omega"])
+        n = POSE_DIRECTIONS * carm.width * carm.height
+        tangents = self._tangent_buffer()
+        tangents.bind_to_storage_buffer(tk.tangent_bindings["drr"], offset=0, size=4 * n)
+        tangents.bind_to_storage_buffer(tk.tangent_bindings["omega"], offset=4 * self._weight_seed_offset(n), size=4 * n)
+        tile = layout.WORK_GROUPS["TILE_SIZE"]
+        program.run(_ceil_div(carm.width, tile), _ceil_div(carm.height, tile))
+        self.glctx.ctx.memory_barrier()
+        return uniforms
+
+    def _tangent_gradient(self, target_buffer, pixels: int, stats: dict, sign: float) -> np.ndarray:
+        """dD/dx (6,) of one view from the tangents of :meth:`_tangent_forward` (glsl/drr/ncc_tangent.comp)."""
+        program = self._program("drr/ncc_tangent.comp")
+        group = layout.WORK_GROUPS["NCC_GROUP_SIZE"]
+        groups = max(1, _ceil_div(pixels, group * NCC_PIXELS_PER_INVOCATION))
+        size = 4 * groups * POSE_DIRECTIONS
+        if self._partials is None or self._partials.size < size:
+            if self._partials is not None:
+                self._partials.release()
+            self._partials = self.glctx.ctx.buffer(reserve=size)
+        set_uniforms(program, {"pixel_count": pixels, "mean_i": stats["mean_i"], "mean_j": stats["mean_j"],
+                               **self._seed_coefficients(stats, sign),
+                               "weight_tangent_offset": self._weight_seed_offset(POSE_DIRECTIONS * pixels)})
+        self._bind_ncc(target_buffer)
+        self._tangent_buffer().bind_to_storage_buffer(layout.BINDINGS["BINDING_DRR_SEED"])
+        self._partials.bind_to_storage_buffer(layout.BINDINGS["BINDING_NCC_PARTIALS"])
+        program.run(groups)
+        self.glctx.ctx.memory_barrier()
+        rows = np.frombuffer(self._partials.read(size=size), dtype=np.float32).reshape(groups, POSE_DIRECTIONS)
+        return rows.astype(np.float64).sum(axis=0)
 
     def gradient_contributions(self, view: CArm, target, pose: Pose, target_kind: str = "log",
                                step_mm: float = None, gradient: str = "central") -> "GradientContributions":
@@ -508,13 +614,18 @@ class DrrRenderer:
     def _evaluate(self, views, buffers, kinds, pose, step, mode):
         distances, nccs, grad = [], [], np.zeros(6)
         for i, (view, target_buffer, kind) in enumerate(zip(views, buffers, kinds)):
-            uniforms = self._forward(view, pose, step)
+            if mode in TANGENT_MODES:
+                uniforms = self._tangent_forward(view, pose, step, TANGENT_MODES[mode])
+            else:
+                uniforms = self._forward(view, pose, step)
             pixels = view.width * view.height
             stats = self._ncc(target_buffer, pixels, i)
             sign = 1.0 if kind == "raw" else -1.0  # dD/dNCC: D = NCC + 1 (raw) or 1 − NCC (log)
             distances.append(stats["ncc"] + 1.0 if kind == "raw" else 1.0 - stats["ncc"])
             nccs.append(stats["ncc"])
-            if mode is not None:
+            if mode in TANGENT_MODES:
+                grad += self._tangent_gradient(target_buffer, pixels, stats, sign)
+            elif mode is not None:
                 self._seed(target_buffer, pixels, stats, sign)
                 grad += self._adjoint(view, uniforms, mode)
         return np.array(distances), np.array(nccs), grad
@@ -536,10 +647,12 @@ class DrrRenderer:
             (:func:`glvol.drr.reference.distance`).
         step_mm : float, mm, optional
             d; default the renderer's.
-        gradient : {"central", "precomputed", "trilinear", "numeric"} or None
+        gradient : one of :data:`GRADIENT_MODES` or None
             How to form dE/dx (:data:`GRADIENT_MODES`): by the adjoint of drr.comp with that
-            volume gradient (one fused adjoint pass per view after the forward pass), by
-            central differences of E on the GPU (2 × 6 evaluations), or not at all.
+            volume gradient (one fused adjoint pass per view after the forward pass), by the
+            tangent kernel of drr.comp (DRR and its six tangents in one pass, then a reduction;
+            "tangent-trilinear" and "tangent-gather" are the gradient of "trilinear",
+            "tangent-precomputed" of "precomputed"), by central differences of E on the GPU (2 × 6 evaluations), or not at all.
         steps : (6,) float
             Central-difference steps h (mm, rad) of ``"numeric"``.
 
@@ -565,7 +678,7 @@ class DrrRenderer:
         for view in views:
             self._ensure_buffers(view.width * view.height)
         try:
-            adjoint_mode = gradient if gradient in ("central", "precomputed", "trilinear") else None
+            adjoint_mode = None if gradient == "numeric" else gradient
             distances, nccs, grad = self._evaluate(views, buffers, kinds, pose, step, adjoint_mode)
             if gradient == "numeric":
                 grad = self._numeric(views, buffers, kinds, pose, step, steps)

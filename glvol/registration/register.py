@@ -55,8 +55,10 @@ __all__ = ["RegistrationOptions", "RegistrationResult", "LevelResult", "Registra
 RESULT_FORMAT = "glvol.registration/1"
 #: An X-ray is flat (NCC undefined) when its standard deviation is at most this times its RMS value.
 FLAT_XRAY_TOLERANCE = 1e-6
-#: Gradient sources: the adjoint with one of its volume gradients (AD), or central differences (NA).
-GRADIENTS = ("central", "precomputed", "trilinear", "numeric")
+#: Gradient sources: the adjoint with one of its volume gradients (AD), the tangent pass (the same
+#: gradients of "trilinear" / "precomputed" in one forward-mode pass, docs/drr.md), or central differences (NA).
+GRADIENTS = ("central", "precomputed", "trilinear", "tangent-trilinear", "tangent-gather", "tangent-precomputed",
+             "numeric")
 
 
 class RegistrationError(GlvolError, RuntimeError):
@@ -83,7 +85,9 @@ class RegistrationOptions:
     ==================  ==========  =================================================================
     field               default     meaning
     ==================  ==========  =================================================================
-    gradient            "trilinear" AD volume gradient ("trilinear", "central", "precomputed") or
+    gradient            "trilinear" AD volume gradient ("trilinear", "central", "precomputed"),
+                                    the tangent pass ("tangent-gather" = "tangent-trilinear": the gradient of
+                                    "trilinear", "tangent-precomputed") or
                                     "numeric" (NA: central differences of E on the GPU)
     levels              5           pyramid levels (thesis 5.4.1)
     finest_level        0           finest level used (0 = full resolution)
