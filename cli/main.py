@@ -508,6 +508,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resample", action="store_true", help="resample each X-ray to its C-arm's detector size")
     p.set_defaults(func=cmd_register)
 
+    from cli.carm import add_carm_parser  # glvol carm target|analyze|simulate|calibrate|pose (thesis Ch. 7)
+
+    add_carm_parser(sub, _number)
+
     p = sub.add_parser("datasets", help="which real datasets are installed, and how to install the rest")
     p.set_defaults(func=cmd_datasets)
 

@@ -27,6 +27,9 @@ BENCHMARKS = {
                      "(glvol's own DRR); resumable"),
     "io": ("glvol.bench.volume_io", "volume files: read/write time, size and exactness per format (NIfTI, NRRD, "
            "MetaImage, npz) against nibabel alone; the affine error NIfTI-1's float32 header would cause"),
+    "carm": ("glvol.bench.carm", "C-arm pose from one simulated X-ray of the bead target (thesis 7.1-7.3): decode "
+             "success, pose error against the truth, time per stage, TV-L1 iterations against accuracy; decode "
+             "under occlusion beside a ChArUco board in the same X-rays; the registration that follows (mTRE)"),
     "gallery": ("glvol.bench.gallery", "TF galleries (thesis 8.2): build time split into analysis and rendering; "
                 "thumbnail accuracy vs time (size, step factor); best thumbnail / combination vs presets vs random "
                 "TFs against hand-built reference renders"),
