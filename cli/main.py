@@ -128,6 +128,8 @@ def _adaptive_args(p):
     p.add_argument("--iso-level", type=_number(float),
                    help="adaptive: iso-value of the volumes' feature meshes (default: from the histogram and TF)")
     p.add_argument("--simplify-faces", type=_number(int, lo=1), help="adaptive: faces of the simplified iso-surfaces (default 20000)")
+    p.add_argument("--host-lines", action="store_true",
+                   help="adaptive: extract the view-dependent feature lines on the host instead of the GPU (thesis 4.6)")
 
 
 def _sampler_options(args) -> dict:
@@ -139,6 +141,8 @@ def _sampler_options(args) -> dict:
             options[key] = getattr(args, key)
     if args.iso_level is not None:
         options["iso_levels"] = args.iso_level
+    if args.host_lines:
+        options["gpu_lines"] = False
     return options
 
 

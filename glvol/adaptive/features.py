@@ -27,13 +27,15 @@ computed once per feature mesh.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 
 import moderngl
 import numpy as np
 
-from ..errors import GlvolError, SceneError
+from ..errors import GlvolError, GlvolWarning, SceneError
 from ..features import FEATURE_KINDS, FeatureMesh, iso_surface
+from ..features.gpu_lines import GPU_KINDS, GpuFeatureLines
 from ..gl.context import GL_DEPTH_CLAMP, GLContext
 from ..gl.uniforms import mat4_uniform, set_uniforms
 from ..render.scene_renderer import clip_planes
@@ -180,7 +182,11 @@ class FeatureFrame:
     segments : dict
         Segments drawn per kind.
     timings_ms : dict
-        ``lines`` (extraction on the host), ``draw`` (GL), ``falloff`` (decode + falloff passes).
+        ``lines`` (extraction: on the host, or the GPU passes' dispatch), ``draw`` (GL; with GPU lines
+        it waits for their extraction), ``falloff`` (decode + falloff passes).
+    overflow : dict
+        GPU lines: segments per kind found past the buffer's capacity and not drawn (the capacity
+        grows for the next frame); empty or zero when none.
     """
 
     color: np.ndarray
@@ -188,6 +194,7 @@ class FeatureFrame:
     p_feat: np.ndarray
     segments: dict
     timings_ms: dict
+    overflow: dict = None
 
 
 class FeatureBuffer:
@@ -203,14 +210,27 @@ class FeatureBuffer:
     priorities : dict, optional
         Kind -> priority in [0, 1], over :data:`DEFAULT_PRIORITIES`.
     falloff_radius : float, pixels
+    gpu_lines : bool
+        Extract the contours, suggestive contours and highlights on the GPU and draw them without a
+        read-back (:class:`glvol.features.gpu_lines.GpuFeatureLines`, thesis 4.6; default) instead of
+        on the host. Ridges, valleys (cached) and the exterior silhouette stay on the host.
     """
 
     VERTEX = "adaptive/feature_mesh.vert"
     FRAGMENT = "adaptive/feature_color.frag"
 
     def __init__(self, glctx: GLContext, feature_meshes: list, coverage=None, priorities=None,
-                 falloff_radius: float = DEFAULT_FALLOFF_RADIUS):
+                 falloff_radius: float = DEFAULT_FALLOFF_RADIUS, gpu_lines: bool = True):
         self.glctx = glctx
+        self.gpu_lines = bool(gpu_lines)
+        if self.gpu_lines and int(glctx.ctx.info.get("GL_MAX_VERTEX_SHADER_STORAGE_BLOCKS") or 0) < 1:
+            # GpuFeatureLines draws its segments from a storage buffer read in the vertex shader; a
+            # driver without vertex-shader storage blocks gets the host's lines (the same segments, slower).
+            warnings.warn(GlvolWarning("feature lines: this OpenGL driver has no vertex-shader storage blocks "
+                                       "(GL_MAX_VERTEX_SHADER_STORAGE_BLOCKS = 0); extracting them on the host"),
+                          stacklevel=2)
+            self.gpu_lines = False
+        self._gpu = [None] * len(feature_meshes)
         self.feature_meshes = list(feature_meshes)
         self.coverage = coverage
         self.priorities = check_priorities(priorities)
@@ -261,8 +281,15 @@ class FeatureBuffer:
         # A line below half a grey level would draw white (featureless): not extracted at all.
         drawn = lambda p, mesh: p * mesh.weight >= 0.5 / 255.0
         none = np.zeros((0, 2, 3))
-        lines = {kind: [m.segments(kind, camera) if drawn(p, m) else none for m in self.feature_meshes]
-                 for p, kind in active}
+        on_gpu = lambda kind: self.gpu_lines and kind in GPU_KINDS
+        lines = {kind: [None if on_gpu(kind) and drawn(p, m) else m.segments(kind, camera) if drawn(p, m) else none
+                        for m in self.feature_meshes] for p, kind in active}
+        gpu_runs = []
+        for i, mesh in enumerate(self.feature_meshes):
+            kinds = [kind for _, kind in active if lines[kind][i] is None]
+            if kinds:
+                gpu_runs.append(i)
+                self._gpu_lines(i).run(mesh.object_camera(camera), kinds)
         t1 = time.perf_counter()
 
         program, _ = glctx.programs.graphics(self.VERTEX, self.FRAGMENT)
@@ -306,12 +333,20 @@ class FeatureBuffer:
         ctx.depth_func = "<="
         counts = {kind: 0 for _, kind in active}
         draws = sorted((p * mesh.weight, k, i) for k, (p, kind) in enumerate(active)
-                       for i, mesh in enumerate(self.feature_meshes) if len(lines[kind][i]))
+                       for i, mesh in enumerate(self.feature_meshes)
+                       if lines[kind][i] is None or len(lines[kind][i]))
         for p, k, i in draws:
             kind, mesh, segments = active[k][1], self.feature_meshes[i], lines[active[k][1]][i]
+            uniforms = {"fillColor": (1.0 - p, 1.0 - p, 1.0 - p, 1.0),
+                        "worldFromObject": mat4_uniform(mesh.world_from_object)}
+            if segments is None:  # GPU lines: drawn from their storage buffer, the count from its command
+                segment_program, _ = glctx.programs.graphics(GpuFeatureLines.VERTEX, self.FRAGMENT)
+                set_uniforms(segment_program, {"clipFromWorld": mat4_uniform(clip_from_world), **uniforms})
+                self._gpu[i].draw(segment_program, kind)
+                self._gpu[i].draw(segment_program, kind, points=True)
+                continue
             counts[kind] += len(segments)
-            set_uniforms(program, {"fillColor": (1.0 - p, 1.0 - p, 1.0 - p, 1.0),
-                                   "worldFromObject": mat4_uniform(mesh.world_from_object)})
+            set_uniforms(program, uniforms)
             vbo = ctx.buffer(np.ascontiguousarray(segments, np.float32).tobytes())
             vao = ctx.vertex_array(program, [(vbo, "3f", "inPosition")])
             vao.render(moderngl.LINES)
@@ -330,8 +365,23 @@ class FeatureBuffer:
         w, h = size
         color = np.frombuffer(self._targets["color"].read(), np.uint8).reshape(h, w, 4)[::-1, :, :3].copy()
         read = lambda tex: np.frombuffer(tex.read(), np.float32).reshape(h, w)[::-1].copy()
+        # GPU lines' counters, read after the frame's passes (the draws did not wait on them).
+        overflow = {}
+        for i in gpu_runs:
+            line_counts = self._gpu[i].counts()
+            for kind, n in line_counts.kept.items():
+                if kind in counts:
+                    counts[kind] += n
+                    overflow[kind] = overflow.get(kind, 0) + line_counts.overflow[kind]
         return FeatureFrame(color, read(p_line), read(p_feat), counts,
-                            {"lines": (t1 - t0) * 1e3, "draw": (t2 - t1) * 1e3, "falloff": (t3 - t2) * 1e3})
+                            {"lines": (t1 - t0) * 1e3, "draw": (t2 - t1) * 1e3, "falloff": (t3 - t2) * 1e3},
+                            overflow)
+
+    def _gpu_lines(self, i: int) -> GpuFeatureLines:
+        """The GPU line extractor of feature mesh ``i`` (its curvature uploaded on first use)."""
+        if self._gpu[i] is None:
+            self._gpu[i] = GpuFeatureLines(self.glctx, self.feature_meshes[i].lines)
+        return self._gpu[i]
 
     def _release_targets(self):
         if self._targets is not None:
@@ -344,6 +394,9 @@ class FeatureBuffer:
         self.glctx.make_current()
         self._release_targets()
         self.falloff.release()
+        for gpu in self._gpu:
+            if gpu is not None:
+                gpu.release()
         for vbo, ibo in self._mesh_buffers:
             vbo.release()
             ibo.release()

@@ -76,12 +76,15 @@ class AdaptiveSampler:
         :func:`.pattern.coarse_first`).
     feature_meshes : list of FeatureMesh, optional
         Replace the meshes taken from the scene.
+    gpu_lines : bool
+        View-dependent feature lines on the GPU (default True; :class:`.features.FeatureBuffer`).
     """
 
     def __init__(self, renderer: FragmentListRenderer, priorities=None, ray_priority: RayPriority = None,
                  falloff_radius: float = DEFAULT_FALLOFF_RADIUS, coarse_spacing: int = COARSE_SPACING,
                  iso_levels=None, simplify_faces: int = 20000, sample_background: bool = False,
-                 buckets: int = PRIORITY_BUCKETS, coarse_first: bool = True, feature_meshes=None, seed: int = 0):
+                 buckets: int = PRIORITY_BUCKETS, coarse_first: bool = True, feature_meshes=None, seed: int = 0,
+                 gpu_lines: bool = True):
         self.renderer = renderer
         self.glctx = renderer.glctx
         self.ray_priority = ray_priority or RayPriority()
@@ -89,7 +92,8 @@ class AdaptiveSampler:
         finest_level(coarse_spacing)  # validates
         if feature_meshes is None:
             feature_meshes = scene_feature_meshes(renderer.scene, iso_levels, simplify_faces)
-        self.feature_buffer = FeatureBuffer(self.glctx, feature_meshes, renderer.gpu, priorities, falloff_radius)
+        self.feature_buffer = FeatureBuffer(self.glctx, feature_meshes, renderer.gpu, priorities, falloff_radius,
+                                            gpu_lines)
         self.reconstruct_pass = ReconstructPass(self.glctx, coarse_spacing)
         self.sample_background = bool(sample_background)
         self.buckets = int(buckets)
@@ -144,7 +148,7 @@ class AdaptiveSampler:
             "object_pixels": int((~background).sum()), "feature_pixels": int((frame.p_line > 0).sum()),
             "primary_pixels": int((frame.p_line >= PRIMARY_PRIORITY).sum()),
             "rays_per_level": np.bincount(levels[mask], minlength=finest_level(self.coarse_spacing) + 1).tolist(),
-            "segments": frame.segments, "samples": result.stats.get("samples"),
+            "segments": frame.segments, "line_overflow": frame.overflow or {}, "samples": result.stats.get("samples"),
         }
         timings = {"features": (t1 - t0) * 1e3, **{f"features_{k}": v for k, v in frame.timings_ms.items()},
                    "priority": (t2 - t1) * 1e3, "fragments": result.timings_ms["fragments"],

@@ -208,7 +208,8 @@ class FrameScheduler:
     ``frame_ms``, ``target_ms``, ``over_budget``, ``rays`` (this frame), ``traced`` (in the
     image), ``eligible``, ``converged``, ``restarted``, ``batches``, ``threshold`` (reactive),
     ``reserve_ms``, ``unresolved`` (pixels reconstructed by the whole-image nearest-traced
-    fallback), ``timings_ms`` per step.
+    fallback), ``line_overflow`` (GPU feature lines found past their buffer's capacity per kind,
+    not drawn in a new view's feature buffer), ``timings_ms`` per step.
     """
 
     def __init__(self, renderer, target_ms: float, mode: str = "hard", sampler: AdaptiveSampler = None,
@@ -227,6 +228,7 @@ class FrameScheduler:
                              f"{alpha_step!r}, {dead_band!r}, {reserve_margin!r}, {min_batch!r}")
         self.renderer = renderer
         self.sampler = sampler or AdaptiveSampler(renderer, **sampler_options)
+        self._line_overflow = {}
         self.clock = clock or WallClock()
         self.target_ms = float(target_ms)
         self.mode = mode
@@ -339,12 +341,14 @@ class FrameScheduler:
                  "threshold": view.threshold, "reserve_ms": self.calibration.reserve_for(self._coarse_left(view) == 0),
                  "ray_us": self.calibration.ray_ms * 1e3,
                  "unresolved": self.sampler.reconstruct_pass.last_unresolved if traced < eligible else 0,
+                 "line_overflow": dict(self._line_overflow) if not still else {},
                  "timings_ms": timings}
         return image, stats
 
     def _new_view(self, camera, timings) -> _ViewState:
         sampler = self.sampler
         frame, timings["features"] = self._timed("features", lambda: sampler.feature_buffer.render(camera))
+        self._line_overflow = frame.overflow or {}   # GPU lines past their buffer's capacity (reported per frame)
         p_feat = frame.p_feat
         return _ViewState(camera, p_feat, sampler.eligible(p_feat), threshold=self.threshold if self.mode == "reactive" else None)
 

@@ -471,9 +471,79 @@ def run_frame_time(glctx, quick: bool, full: bool) -> list:
     return records
 
 
+LINE_COST_COLUMNS = [("scene", "scene"), ("viewport", "viewport"), ("frames", "frames"), ("lines", "lines"),
+                     ("full_ms", "full render ms"), ("lines_ms", "lines ms"), ("draw_ms", "draw ms"),
+                     ("falloff_ms", "falloff ms"), ("features_ms", "feature buffer ms"),
+                     ("fixed_ms", "fixed ms"), ("fixed_percent", "fixed % of full"), ("target_ms", "x0.5 target ms"),
+                     ("median_ms", "median ms"), ("over", "late %"), ("ray_percent", "rays %"), ("ssim", "SSIM"),
+                     ("segments", "segments"), ("overflow", "overflow")]
+
+
+def run_line_cost(glctx, quick: bool, full: bool, frames: int = None) -> list:
+    """Section "line cost" (thesis 4.6): the fixed per-frame cost of an adaptive frame (feature
+    buffer, fragment lists, priorities, saliency; medians) with the view-dependent lines extracted
+    on the host and on the GPU (:mod:`glvol.features.gpu_lines`), against the full render, and hard
+    mode at x0.5 of the full render's median (measured first): late frames. Per camera the full
+    render, the host-line frame and the GPU-line frame run one after the other, so all three see
+    the same machine load. Bunny and armadillo (20000 faces; 5000 ``--quick``) at 256^2 (128
+    ``--quick``), a rotating camera of ``frames`` frames."""
+    size = 128 if quick else 512 if full else 256
+    frames = frames or (6 if quick else 40)
+    records = []
+    for name, scene, zoom, options, source in frame_time_scenes(quick, full):
+        if name not in ("bunny", "armadillo"):
+            continue
+        renderer = FragmentListRenderer(scene, RenderOptions(), glctx)
+        cameras = zoomed_orbit(scene, size, 200, zoom)[:frames]
+        renderer.render(cameras[0])
+        target = 0.5 * float(statistics.median(renderer.render(c).timings_ms["total"] for c in cameras[:5]))
+        runs = {}
+        for lines in ("host", "gpu"):
+            sampler = AdaptiveSampler(renderer, gpu_lines=lines == "gpu", **options)
+            run = {"sampler": sampler, "scheduler": FrameScheduler(renderer, target, "hard", sampler=sampler),
+                   "stats": [], "errors": [], "steps": [], "segments": [], "overflow": []}
+
+            def timed_render(camera, run=run, render=sampler.feature_buffer.render):
+                frame = render(camera)
+                run["steps"].append(frame.timings_ms)
+                run["segments"].append(sum(frame.segments.values()))
+                run["overflow"].append(sum((frame.overflow or {}).values()))
+                return frame
+            sampler.feature_buffer.render = timed_render
+            runs[lines] = run
+        full_ms = []
+        for camera in cameras:
+            reference = renderer.render(camera)
+            full_ms.append(reference.timings_ms["total"])
+            for run in runs.values():
+                image, st = run["scheduler"].frame(camera)
+                run["stats"].append(st)
+                run["errors"].append(image_errors(image, reference.image))
+        full_median = _median(full_ms)
+        for lines, run in runs.items():
+            stats, steps = run["stats"], run["steps"][-frames:]
+            report = deadline_report(stats, target)
+            fixed = float(np.median([sum(st["timings_ms"].get(n, 0.0) for n in ("features", "fragments", "priority",
+                                                                                 "saliency")) for st in stats]))
+            records.append({"section": "line cost", "scene": name, "viewport": f"{size}x{size}", "frames": frames,
+                            "lines": lines, "full_ms": full_median,
+                            **{f"{k}_ms": _median([t[k] for t in steps]) for k in ("lines", "draw", "falloff")},
+                            "features_ms": _median([sum(t.values()) for t in steps]), "fixed_ms": fixed,
+                            "fixed_percent": 100.0 * fixed / full_median, "target_ms": target,
+                            "median_ms": report["median_ms"], "over": report["over_percent"],
+                            "ray_percent": report["ray_percent"],
+                            "ssim": float(np.median([e["ssim"] for e in run["errors"]])),
+                            "segments": _median(run["segments"][-frames:]), "overflow": int(sum(run["overflow"])),
+                            "source": source, "device": glctx.info.get("renderer")})
+            run["sampler"].release()
+        renderer.release()
+    return records
+
+
 def run(quick=False, full=False, backend=None):
     glctx = shared_context(backend)
     glctx.make_current()
     records = run_quality(glctx, quick, full)
     records += run_frame_time(glctx, quick, full)
-    return records, {"quality": COLUMNS, "frame time": FRAME_COLUMNS}
+    records += run_line_cost(glctx, quick, full)
+    return records, {"quality": COLUMNS, "frame time": FRAME_COLUMNS, "line cost": LINE_COST_COLUMNS}

@@ -10,6 +10,8 @@ from .curvature import Curvature, compute_curvature, corner_areas, max_vertex_no
 from .feature_mesh import FEATURE_KINDS, FeatureMesh
 from .isosurface import MARCHING_VOXELS, iso_surface, marching_step
 from .lines import FeatureLines, LineSet, view_terms
+from .gpu_lines import GpuFeatureLines
 
 __all__ = ["Curvature", "compute_curvature", "corner_areas", "max_vertex_normals", "FEATURE_KINDS", "FeatureMesh",
-           "MARCHING_VOXELS", "iso_surface", "marching_step", "FeatureLines", "LineSet", "view_terms"]
+           "MARCHING_VOXELS", "iso_surface", "marching_step", "FeatureLines", "LineSet", "view_terms",
+           "GpuFeatureLines"]

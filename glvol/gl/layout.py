@@ -50,6 +50,12 @@ BINDINGS = {
     "BINDING_OPTICS_RAYS": 32,  # optical paths: (origin, 0, direction, 0) per ray
     "BINDING_OPTICS_OUTPUTS": 33,  # optical paths: PATH_OUTPUTS PathOutput per ray
     "BINDING_OPTICS_SUMS": 34,  # optical paths: PathSums per ray
+    "BINDING_LINE_VERTICES": 35,  # GPU feature lines: LineVertex per mesh vertex (glsl/features/line_mesh.glsl)
+    "BINDING_LINE_FACES": 36,  # GPU feature lines: 3 uint vertex indices per face
+    "BINDING_LINE_SEGMENTS": 37,  # GPU feature lines: LineSegment, LINE_KINDS regions of capacity each
+    "BINDING_LINE_COUNTERS": 38,  # GPU feature lines: uint per kind, segments requested (may exceed capacity)
+    "BINDING_LINE_COMMANDS": 39,  # GPU feature lines: LineDrawCommand per kind (the indirect draw buffer)
+    "BINDING_LINE_TERMS": 40,  # GPU feature lines: vec4 per vertex, this view's (n . v, II(w, w), D_w k_r, 0)
 }
 
 #: Texture and image units.
@@ -82,6 +88,7 @@ WORK_GROUPS = {
     "NCC_GROUP_SIZE": 256,  # pixels per work group of the NCC sums and the NCC seed (glsl/drr/)
     "ACCESS_GROUP_SIZE": 8,  # path safety: 8 x 8 x 8 output voxels per work group (thesis 6.3, Algorithm 4)
     "ACCESS_LIST_GROUP_SIZE": 64,  # path safety, voxel-list mode: listed output voxels per work group
+    "LINE_GROUP_SIZE": 64,  # GPU feature lines: mesh faces per work group (glsl/features/lines.comp)
 }
 
 CONSTANTS = {
@@ -99,6 +106,10 @@ CONSTANTS = {
     "OPTICS_MIRROR": 2,  # LeafOptics.kind: a mirror (reflectance)
     "PATH_ESCAPED": 0,  # PathOutput kind: the branch left the scene
     "PATH_DEPTH_LIMIT": 1,  # PathOutput kind: the branch reached the depth limit (its fallback)
+    "LINE_KINDS": 3,  # GPU feature lines: kinds extracted per frame (glvol/features/gpu_lines.py GPU_KINDS)
+    "LINE_CONTOURS": 0,  # GPU feature lines: kind index (bit of the kind mask) of the contours
+    "LINE_SUGGESTIVE_CONTOURS": 1,  # ... of the suggestive contours
+    "LINE_SUGGESTIVE_HIGHLIGHTS": 2,  # ... of the suggestive highlights
 }
 
 #: LeafRecord.info.x bits (glsl/lib/scene_records.glsl).
@@ -250,6 +261,32 @@ PATH_SUMS = np.dtype([
     ("hit_overflows", "<u4"),
 ])
 
+#: LineVertex per feature-mesh vertex, std430 BINDING_LINE_VERTICES (glsl/features/line_mesh.glsl): position and
+#: Gaussian curvature K, normal, (pdir1, k1), (pdir2, k2), curvature derivatives (C111, C112, C122, C222).
+LINE_VERTEX = np.dtype([
+    ("position_gaussian", "<f4", (4,)),
+    ("normal", "<f4", (4,)),
+    ("pdir1_k1", "<f4", (4,)),
+    ("pdir2_k2", "<f4", (4,)),
+    ("dcurv", "<f4", (4,)),
+])
+
+#: LineSegment per extracted segment, std430 BINDING_LINE_SEGMENTS (glsl/features/line_records.glsl).
+LINE_SEGMENT = np.dtype([
+    ("p0", "<f4", (3,)),
+    ("face", "<u4"),
+    ("p1", "<f4", (3,)),
+    ("strength", "<f4"),
+])
+
+#: LineDrawCommand per kind, std430 BINDING_LINE_COMMANDS: glDrawArraysIndirect's command.
+LINE_DRAW_COMMAND = np.dtype([
+    ("count", "<u4"),
+    ("instance_count", "<u4"),
+    ("first", "<u4"),
+    ("base_instance", "<u4"),
+])
+
 #: PeelDepth per pixel, std430 storage buffer BINDING_PEEL_DEPTHS (glsl/depthpeel/peel_state.glsl).
 PEEL_DEPTH = np.dtype([
     ("front", "<u4"),
@@ -295,6 +332,9 @@ RECORDS = {
     "LeafOptics": (LEAF_OPTICS, "optics/paths.comp", "std430"),
     "PathOutput": (PATH_OUTPUT, "optics/paths.comp", "std430"),
     "PathSums": (PATH_SUMS, "optics/paths.comp", "std430"),
+    "LineVertex": (LINE_VERTEX, "features/line_mesh.glsl", "std430"),
+    "LineSegment": (LINE_SEGMENT, "features/line_records.glsl", "std430"),
+    "LineDrawCommand": (LINE_DRAW_COMMAND, "features/line_records.glsl", "std430"),
 }
 
 #: Records whose arrays are sized by a define of the program: name -> (dtype for a size, file, rule, define).
