@@ -76,8 +76,8 @@ def _viewport_args(p):
 def _render_args(p):
     p.add_argument("-o", "--output", required=True, help="output image (.png or .exr)")
     _viewport_args(p)
-    p.add_argument("--renderer", choices=["fraglist", "depthpeel"], default="fraglist",
-                   help="single-pass fragment lists (default) or the depth-peeling baseline")
+    p.add_argument("--renderer", choices=["fraglist", "depthpeel", "dualpeel"], default="fraglist",
+                   help="single-pass fragment lists (default), or the depth-peeling baseline, single or dual")
     _render_option_args(p)
     p.add_argument("--repeat", type=_number(int, lo=1), default=1, help="render N times and report the median frame time")
     p.add_argument("--print-shader", action="store_true", help="write the final ray-kernel GLSL to stdout")
@@ -103,7 +103,7 @@ def _render_option_args(p):
     k, layers = OPTIONS["max_fragments"], OPTIONS["max_layers"]
     group.add_argument("--max-layers", type=_number(int),  # the range depends on the renderer: RenderOptions checks it
                        help=f"fraglist: K = max_fragments, fragments kept per pixel ({k.valid_values()}, default "
-                            f"{k.default}); depthpeel: max_layers, layers peeled at most ({layers.valid_values()}, "
+                            f"{k.default}); depthpeel, dualpeel: max_layers, layers peeled at most ({layers.valid_values()}, "
                             f"default {layers.default})")
     for spec in OPTIONS.values():
         if not spec.command_line:
@@ -159,7 +159,7 @@ def _option_changes(args) -> dict:
     changes = {name: getattr(args, name) for name, spec in OPTIONS.items()
                if spec.command_line and getattr(args, name, None) is not None}
     if getattr(args, "max_layers", None) is not None:
-        peel = getattr(args, "renderer", "fraglist") == "depthpeel"
+        peel = getattr(args, "renderer", "fraglist") in ("depthpeel", "dualpeel")
         changes["max_layers" if peel else "max_fragments"] = args.max_layers
     return changes
 
@@ -179,8 +179,11 @@ def _render_and_write(scene, camera, options, args):
 
     if args.rays is not None or args.threshold is not None:
         return _render_adaptive_and_write(scene, camera, options, args)
-    peel = getattr(args, "renderer", "fraglist") == "depthpeel"
-    renderer = (glvol.DepthPeelingRenderer if peel else glvol.FragmentListRenderer)(scene, options, backend=args.backend)
+    from glvol.render.fraglist import renderer_class
+
+    name = getattr(args, "renderer", "fraglist")
+    peel = name in ("depthpeel", "dualpeel")
+    renderer = renderer_class(name)(scene, options, backend=args.backend)
     try:
         if args.print_shader:
             sys.stdout.write(renderer.shader_source(camera))

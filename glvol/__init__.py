@@ -8,7 +8,7 @@ from .errors import (DeviceLimitError, FragmentOverflowError, GlvolError, GlvolW
 from .demo import DemoScene, demo_scene
 from .gl.context import create_context, shared_context
 from .imageio import read_exr, read_png, write_image
-from .render import DepthPeelingRenderer, FragmentListRenderer, RenderOptions, RenderResult, render
+from .render import DepthPeelingRenderer, DualDepthPeelingRenderer, FragmentListRenderer, RenderOptions, RenderResult, render
 from .scene import (CSGNode, Camera, Difference, Intersection, Leaf, Light, Material, Mesh, Phong, Scene, Surface,
                     TransferFunction, Union, Volume, orbit)
 
@@ -50,7 +50,7 @@ def load_scene(path):
 
 __all__ = [
     "Camera", "CSGNode", "Difference", "Intersection", "Leaf", "Light", "Material", "Mesh", "Phong", "Scene",
-    "Surface", "TransferFunction", "Union", "Volume", "FragmentListRenderer", "DepthPeelingRenderer", "RenderOptions", "RenderResult",
+    "Surface", "TransferFunction", "Union", "Volume", "FragmentListRenderer", "DepthPeelingRenderer", "DualDepthPeelingRenderer", "RenderOptions", "RenderResult",
     "render", "GlvolError", "ValidationError", "SceneError", "MeshError", "VolumeFileError", "GlvolWarning",
     "TruncatedImageError", "TruncatedImageWarning", "ShaderError", "UnsupportedContextError",
     "FragmentOverflowError", "DeviceLimitError", "DemoScene", "demo_scene", "create_context", "shared_context",

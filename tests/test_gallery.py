@@ -1,5 +1,6 @@
 """glvol gallery (thesis Ch. 8): the TF union, the build on tiny registered volumes, scene files that
-render to the thumbnails, the derived AND volume against the float64 reference, and the server's API.
+render to the thumbnails, AND thumbnails (the ray kernel's AND groups) against the float64 reference,
+and the server's API.
 
 The browser tests of the page are in tests/test_gallery_browser.py (they use :func:`tiny_gallery`).
 """
@@ -133,25 +134,36 @@ def test_every_thumbnails_scene_file_renders_to_the_thumbnail(gallery, tmp_path)
         assert np.array_equal(read_png(out), read_png(gallery.directory / "thumbs" / f"{e.id}.png")), e.id
 
 
-def test_and_thumbnails_derived_volume_is_the_separable_tfs_and_per_voxel(gallery):
+def test_and_thumbnails_are_the_pairs_tfs_in_one_and_group_of_the_ray_kernel(gallery):
+    # AND entries are drawn by the ray kernel's separable specialization (glsl/lib/separable_tf.glsl):
+    # the pair's two TFs (SeparableTF.from_ranges, as rebuilt from the build's analyses) in one AND
+    # group, and the thumbnail is the float64 reference renderer's image of that scene (8-bit PNG).
+    from glvol.gallery.model import build_scene, view_camera
     from glvol.io import load_volume
-    from glvol.tf import SeparableTF
+    from glvol.reference import render_reference
+    from glvol.tf import SeparableTF, analyze
 
     e = next(e for e in gallery.entries if e.kind == "and")
-    derived = load_volume(gallery.directory / "volumes" / f"{e.id}.nii.gz").data
-    t1 = load_volume(gallery.directory.parent / "t1.nii.gz").data
-    gm = load_volume(gallery.directory.parent / "gm.nii.gz").data
-    data = json.loads((gallery.directory / "gallery.json").read_text())
-    # the pair's TFs: rebuild the separable TF from the analysis the build made
-    from glvol.tf import analyze
-
-    a, b = analyze(Volume(t1)), analyze(Volume(gm))
+    volumes = {n: load_volume(gallery.directory.parent / f"{n}.nii.gz", name=n) for n in ("t1", "gm")}
+    a, b = analyze(volumes["t1"]), analyze(volumes["gm"])
     ia, ib = (int(k) for k in re.match(r"t1_(\d+)_and_gm_(\d+)", e.id).groups())
     sep = SeparableTF.from_ranges([a.structures[ia], b.structures[ib]], [a.binning.width, b.binning.width], "and",
                                   name=e.id)
-    reference = sep.evaluate(np.stack([t1, gm], axis=-1).astype(np.float64))[..., 3]
-    assert np.allclose(derived, reference, atol=1e-6)
-    assert e.id in data["derived"]
+    assert [(l.volume, l.group) for l in e.layers] == [("t1", e.id), ("gm", e.id)]
+    for layer, expected in zip(e.layers, sep.transfer_functions):
+        assert np.array_equal(layer.tf.points, expected.points)
+    scene = build_scene(e.layers, volumes)
+    (group,) = scene.separable
+    assert group.op == "and" and len(group.leaves) == 2
+    data = json.loads((gallery.directory / "gallery.json").read_text())
+    view = data["view"]
+    camera = view_camera(data["bounds"], View(entries=(e.id,), size=SIZE, azimuth=view["azimuth"],
+                                              elevation=view["elevation"]))
+    reference = render_reference(scene, camera, step_factor=view["step_factor"])
+    thumb = read_png(gallery.directory / "thumbs" / f"{e.id}.png")
+    assert np.abs(thumb - np.clip(reference[..., :3], 0, 1)).max() <= 0.01 + 1 / 255
+    assert reference[..., 3].max() > 0.1  # the AND shows something
+    assert "[separable.and_0]" in (gallery.directory / "scenes" / f"{e.id}.toml").read_text()
 
 
 def test_build_refuses_an_existing_folder_that_is_not_a_gallery(tmp_path):

@@ -149,3 +149,9 @@ def test_flags_are_distinct_bits_and_op_codes_cover_the_scene_ops():
 
 def test_light_block_capacity_follows_the_record_size():
     assert records.MAX_LIGHTS * layout.LIGHT_RECORD.itemsize == records.MIN_UNIFORM_BLOCK_BYTES
+
+
+def test_every_storage_buffer_binding_has_its_own_number():
+    # Two names on one binding point would alias two buffers in any program that uses both.
+    numbers = list(layout.BINDINGS.values())
+    assert len(set(numbers)) == len(numbers), sorted(numbers)

@@ -23,7 +23,8 @@
 //    lib/lighting.glsl)
 //   info             ivec4 x: flags (LEAF_VOLUME_SHADING, LEAF_SURFACE, LEAF_VOLUME, LEAF_EMISSION_ONLY),
 //                          y: parent CSG node (-1: top level),
-//                          z: root CSG node of its top-level item (-1: the leaf is the item)
+//                          z: root CSG node of its top-level item (-1: the leaf is the item),
+//                          w: 1 + the volume leaf's separable AND group (0: none; lib/separable_tf.glsl)
 // LightRecord, std140 uniform block (glvol.gl.layout.LIGHT_RECORD): vec4 position (w = 1) or
 //   direction it shines along (w = 0); vec4 colour * intensity.
 #ifndef GLVOL_SCENE_RECORDS_GLSL

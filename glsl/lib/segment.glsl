@@ -6,7 +6,8 @@
 // Reads defines: NUM_LEAVES, NUM_VOLUMES (leaves 0..NUM_VOLUMES-1 are volume leaves),
 //   HAS_MATERIALS, HAS_VOLUME_SHADING, MODE_MIP, GRADIENT_EPSILON, ACTIVE_SLOTS (1..4: volumes
 //   held in registers per segment, default 4), HAS_SHADOWS (0 | 1, default 0: volume samples lit
-//   by light transport, lib/lighting.glsl; otherwise Phong), HAS_SCATTERING (with HAS_SHADOWS).
+//   by light transport, lib/lighting.glsl; otherwise Phong), HAS_SCATTERING (with HAS_SHADOWS),
+//   HAS_SEPARABLE (0 | 1, default 0: AND groups of volume leaves, lib/separable_tf.glsl).
 // Uniforms: stepFactor, earlyTermination, maxSegmentSamples; with HAS_SHADOWS those of lighting.glsl.
 #ifndef GLVOL_SEGMENT_GLSL
 #define GLVOL_SEGMENT_GLSL
@@ -33,6 +34,12 @@
 #ifndef HAS_SHADOWS
 #define HAS_SHADOWS 0
 #endif
+#ifndef HAS_SEPARABLE
+#define HAS_SEPARABLE 0
+#endif
+#if HAS_SEPARABLE
+#include "lib/separable_tf.glsl"
+#endif
 
 // Gradient Phong shading without the lighting models (those shade in lib/lighting.glsl).
 #define PHONG_VOLUME_SHADING (HAS_VOLUME_SHADING && !HAS_SHADOWS)
@@ -52,6 +59,9 @@ bool rayTerminated(RayState s) { return 1.0 - s.transmittance >= earlyTerminatio
 
 // Composites one sample; true when the ray has reached the early-termination opacity.
 bool compositeSample(inout RayState s, float sigma, vec3 emission, float d) {
+#if HAS_SEPARABLE
+    separableResolve(sigma, emission);  // the AND groups' contributions to this sample
+#endif
     compositeExtinction(s, sigma, emission, d);
     s.samples += 1u;
     return rayTerminated(s);
@@ -74,6 +84,9 @@ struct VolumeRay {
     // Atlas coordinates of the first and last voxel centres: value fetches are clamped to them.
     vec3 voxelLo;
     vec3 voxelHi;
+#if HAS_SEPARABLE
+    int group;  // its AND group, -1: none (LeafRecord info.w - 1)
+#endif
 #if PHONG_VOLUME_SHADING
     // Copies of the leaf's shading fields: loading them from the storage buffer per sample
     // cost a quarter of a shaded frame on llvmpipe.
@@ -127,6 +140,9 @@ void setupVolumeRays(Ray ray, float t0, float d, out VolumeRay slot0, out Volume
         vr.leaf = v;
         vr.voxelLo = leaves[v].atlasVoxelLo.xyz;
         vr.voxelHi = leaves[v].atlasVoxelHi.xyz;
+#if HAS_SEPARABLE
+        vr.group = leaves[v].info.w - 1;
+#endif
 #if PHONG_VOLUME_SHADING
         vr.flags = leaves[v].info.x;
         vr.texel = leaves[v].atlasTexel.xyz;
@@ -183,6 +199,9 @@ void accumulateVolumeSample(VolumeRay vr, uint i, Ray ray, float tMid, inout flo
 #endif
 #if PHONG_VOLUME_SHADING
     if (tf.a > 0.0 && (vr.flags & LEAF_VOLUME_SHADING) != 0) c = shadeVolumeSample(vr, a, c, ray, tMid);
+#endif
+#if HAS_SEPARABLE
+    if (vr.group >= 0) { separableAdd(vr.group, tf.rgb, c, tf.a, vr.tfMap.w); return; }  // an AND group's leaf
 #endif
     sigma += tf.a;
     emission += tf.a * c;

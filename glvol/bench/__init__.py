@@ -41,7 +41,7 @@ BENCHMARKS = {
     "raytrace": ("glvol.bench.raytrace", "secondary rays (thesis 2.1): BVH build time and memory against triangle "
                  "count (20k-1M), GPU hit queries against the numpy reference; L1 shadows through boxes vs "
                  "boundary meshes + CSG, frame time and error against the float64 reference"),
-    "multivolume": ("glvol.bench.multivolume", "thesis scenes C1-C8, S1-S3: fragment lists vs depth peeling; "
+    "multivolume": ("glvol.bench.multivolume", "thesis scenes C1-C8, S1-S3: fragment lists vs depth peeling, single and dual; "
                     "scaling with volumes and depth; accuracy vs time"),
 }
 

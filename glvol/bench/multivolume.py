@@ -5,8 +5,8 @@ Sections (each a table; records carry ``section``):
 
 ``scenes``
     C1–C8 and S1–S3 (:mod:`glvol.bench.scenes`) over a rotating camera, per viewport: median,
-    min and max frame time of the fragment-list and the depth-peeling renderer measured in
-    the same run, their ratio, the maximum depth complexity, fragments per frame and peak GPU
+    min and max frame time of the fragment-list, the depth-peeling and the dual depth-peeling
+    renderer measured in the same run, the peelings' ratios to fragment lists, the maximum depth complexity, fragments per frame and peak GPU
     memory (atlas, fragment pool).
 ``volumes``
     frame time and volume samples per second against the number of overlapping volumes
@@ -31,12 +31,14 @@ import numpy as np
 from ..gl.context import shared_context
 from ..reference import render_reference
 from ..render.depthpeel import DepthPeelingRenderer
+from ..render.dualpeel import DualDepthPeelingRenderer
 from ..render.fraglist import FragmentListRenderer
 from ..render.options import RenderOptions
 from . import scenes as bench_scenes
 
 #: renderer variants: name -> (class, option changes)
-RENDERERS = {"fraglist": (FragmentListRenderer, {}), "depthpeel": (DepthPeelingRenderer, {})}
+RENDERERS = {"fraglist": (FragmentListRenderer, {}), "depthpeel": (DepthPeelingRenderer, {}),
+             "dualpeel": (DualDepthPeelingRenderer, {})}
 WITH_SKIPPING = {**RENDERERS, "fraglist_ess": (FragmentListRenderer, {"empty_space_skipping": True})}
 
 TIERS = {
@@ -52,15 +54,19 @@ COLUMNS = {
     "scenes": [("scene", "scene"), ("content", "content"), ("viewport", "viewport"), ("triangles", "triangles"),
                ("fraglist_median_ms", "fraglist ms (median)"), ("fraglist_range_ms", "min–max"),
                ("depthpeel_median_ms", "depth peeling ms"), ("depthpeel_range_ms", "min–max"),
-               ("speedup", "peeling / fraglist"), ("fraglist_ess_median_ms", "fraglist + skipping ms"),
+               ("speedup", "peeling / fraglist"), ("dualpeel_median_ms", "dual peeling ms"),
+               ("dual_speedup", "dual / fraglist"), ("fraglist_ess_median_ms", "fraglist + skipping ms"),
                ("skipping_speedup", "fraglist / + skipping"), ("max_depth", "max depth"), ("fragments", "fragments"),
                ("atlas_mib", "atlas MiB"), ("pool_mib", "pool MiB")],
     "volumes": [("volumes", "volumes"), ("viewport", "viewport"), ("fraglist_median_ms", "fraglist ms"),
                 ("fraglist_msamples_per_s", "fraglist volume Msamples/s"), ("relative_rate", "rate / rate at 1"),
-                ("depthpeel_median_ms", "depth peeling ms"), ("speedup", "peeling / fraglist")],
+                ("depthpeel_median_ms", "depth peeling ms"), ("speedup", "peeling / fraglist"),
+                ("dualpeel_median_ms", "dual peeling ms"), ("dual_speedup", "dual / fraglist")],
     "depth": [("boxes", "boxes"), ("max_depth", "max depth"), ("viewport", "viewport"),
               ("fraglist_median_ms", "fraglist ms"), ("depthpeel_median_ms", "depth peeling ms"),
-              ("speedup", "peeling / fraglist"), ("layers", "peel layers"), ("note", "note")],
+              ("speedup", "peeling / fraglist"), ("dualpeel_median_ms", "dual peeling ms"),
+              ("dual_speedup", "dual / fraglist"), ("layers", "peel layers"), ("dual_passes", "dual passes"),
+              ("note", "note")],
     "peer": [("scene", "scene"), ("viewport", "viewport"), ("fraglist_median_ms", "glvol ms"),
              ("vtk_median_ms", "VTK ms"), ("vtk_ratio", "VTK / glvol"), ("note", "note")],
     "skipping": [("scene", "scene"), ("tf", "TF"), ("viewport", "viewport"), ("fraglist_median_ms", "no skipping ms"),
@@ -97,14 +103,26 @@ def complete_options(scene, cameras, options: RenderOptions, glctx) -> RenderOpt
 
 
 def measure(scene, cameras, options: RenderOptions, glctx, renderers=RENDERERS) -> dict:
-    """Both renderers on one scene and camera path: ``{name: (times_ms, stats per frame)}``."""
+    """The renderers on one scene and camera path: ``{name: (times_ms, stats per frame)}``.
+
+    Frames are interleaved (each camera by every renderer in turn, after a warm-up frame each),
+    so a change of the machine's load during the run moves all renderers alike and their
+    ratios stay comparable."""
     options = complete_options(scene, cameras, options, glctx)
-    out = {}
-    for name, (cls, changes) in renderers.items():
-        renderer = cls(scene, options.with_(**changes), glctx)
-        try:
-            out[name] = _frames(renderer, cameras)
-        finally:
+    live = {}
+    try:
+        for name, (cls, changes) in renderers.items():
+            live[name] = cls(scene, options.with_(**changes), glctx)
+            live[name].render(cameras[0])
+        out = {name: ([], []) for name in live}
+        for camera in cameras:
+            for name, renderer in live.items():
+                t0 = time.perf_counter()
+                result = renderer.render(camera)
+                out[name][0].append((time.perf_counter() - t0) * 1e3)
+                out[name][1].append(result.stats)
+    finally:
+        for renderer in live.values():
             renderer.release()
     return out
 
@@ -120,6 +138,9 @@ def _pair_record(measured: dict) -> dict:
         rec.update(_summary(name, times))
     if "depthpeel" in measured:
         rec["speedup"] = rec["depthpeel_median_ms"] / rec["fraglist_median_ms"]
+    if "dualpeel" in measured:
+        rec["dual_speedup"] = rec["dualpeel_median_ms"] / rec["fraglist_median_ms"]
+        rec["dual_passes"] = max(s.get("peel_passes", 0) for s in measured["dualpeel"][1])
     if "fraglist_ess" in measured:
         rec["skipping_speedup"] = rec["fraglist_median_ms"] / rec["fraglist_ess_median_ms"]
         rec["ess_rebuild_ms"] = measured["fraglist_ess"][1][0].get("ess_ms")
@@ -148,7 +169,8 @@ def scene_records(tier: dict, glctx, options: RenderOptions, names=None) -> list
                 "peel_layers": max(s.get("layers", 0) for s in measured["depthpeel"][1]),
             })
             print(f"  {name} {size}^2: fraglist {records[-1]['fraglist_median_ms']:.0f} ms, "
-                  f"depth peeling {records[-1]['depthpeel_median_ms']:.0f} ms", flush=True)
+                  f"depth peeling {records[-1]['depthpeel_median_ms']:.0f} ms, "
+                  f"dual peeling {records[-1]['dualpeel_median_ms']:.0f} ms", flush=True)
     return records
 
 
@@ -189,11 +211,12 @@ def depth_records(tier: dict, glctx, options: RenderOptions) -> list:
     return records
 
 
-def crossover_depth(depth: list):
-    """Smallest measured depth from which on fragment lists stay faster than depth peeling."""
+def crossover_depth(depth: list, ratio: str = "speedup"):
+    """Smallest measured depth from which on fragment lists stay faster than depth peeling
+    (``ratio`` "speedup"; "dual_speedup": than dual depth peeling)."""
     faster = [r for r in sorted(depth, key=lambda r: r["max_depth"])]
     for i, r in enumerate(faster):
-        if all(x["speedup"] > 1.0 for x in faster[i:]):
+        if all(x[ratio] > 1.0 for x in faster[i:]):
             return r["max_depth"]
     return None
 
@@ -328,11 +351,16 @@ def run(quick=False, full=False, backend=None, sections=None):
         print(f"[multivolume] {name}", flush=True)
         records += SECTIONS[name](tier, glctx, options)
     depth = [r for r in records if r["section"] == "depth"]
-    if depth:
-        crossover = crossover_depth(depth)
-        records.append({"section": "depth", "boxes": "crossover", "max_depth": crossover,
-                        "note": "fragment lists faster at every measured depth" if crossover == min(r["max_depth"] for r in depth)
-                        else "fragment lists faster from this depth on" if crossover else "depth peeling faster at the deepest"})
+    for ratio, baseline in (("speedup", "depth peeling"), ("dual_speedup", "dual depth peeling")):
+        if not depth or ratio not in depth[0]:
+            continue
+        crossover = crossover_depth(depth, ratio)
+        records.append({"section": "depth", "boxes": "crossover" if ratio == "speedup" else "crossover (dual)",
+                        "max_depth": crossover,
+                        "note": f"fragment lists faster than {baseline} at every measured depth"
+                        if crossover == min(r["max_depth"] for r in depth)
+                        else f"fragment lists faster than {baseline} from this depth on" if crossover
+                        else f"{baseline} faster at the deepest"})
     return records, COLUMNS
 
 
@@ -356,6 +384,8 @@ def plot(records: list, out_dir) -> list:
         n = [r["volumes"] for r in volumes]
         a.plot(n, [r["fraglist_median_ms"] for r in volumes], "o-", label="fragment lists")
         a.plot(n, [r["depthpeel_median_ms"] for r in volumes], "s--", label="depth peeling")
+        if all("dualpeel_median_ms" in r for r in volumes):
+            a.plot(n, [r["dualpeel_median_ms"] for r in volumes], "^:", label="dual depth peeling")
         a.set(xscale="log", xlabel="overlapping volumes", ylabel="frame time (ms)", title="frame time")
         a.legend()
         b.plot(n, [r["fraglist_msamples_per_s"] for r in volumes], "o-")
@@ -370,6 +400,8 @@ def plot(records: list, out_dir) -> list:
         d = [r["max_depth"] for r in depth]
         a.plot(d, [r["fraglist_median_ms"] for r in depth], "o-", label="fragment lists")
         a.plot(d, [r["depthpeel_median_ms"] for r in depth], "s--", label="depth peeling")
+        if all("dualpeel_median_ms" in r for r in depth):
+            a.plot(d, [r["dualpeel_median_ms"] for r in depth], "^:", label="dual depth peeling")
         a.set(xlabel="max depth complexity", ylabel="frame time (ms)", title="S2: translucent boxes")
         a.legend()
         fig.tight_layout()

@@ -17,7 +17,7 @@ The folder written, all or nothing (built beside DIR, then swapped in):
 ``thumbs/ID.png``      the thumbnails
 ``tf/ID.json``         the entry's ``[transfer_functions]`` tables, as JSON
 ``scenes/ID.toml``     a scene file ``glvol render`` renders to the thumbnail
-``volumes/ID.nii.gz``  the derived volume of an AND entry (its per-voxel AND opacity)
+``volumes/``           derived volumes (none now: AND entries are an AND group of the sources' leaves)
 ``contact_sheet.png``  every thumbnail with its label
 =====================  ==============================================================
 """
@@ -38,7 +38,7 @@ import numpy as np
 
 from .. import validation
 from ..errors import GlvolError, ValidationError
-from .model import (AZIMUTH, ELEVATION, MAX_SIZE, MIN_SIZE, Entry, Layer, Source, View, and_volume, replace_name,
+from .model import (AZIMUTH, ELEVATION, MAX_SIZE, MIN_SIZE, Entry, Layer, Source, View, replace_name,
                     scene_text, view_camera, volume_bounds)
 from .render import render_layers
 
@@ -156,11 +156,9 @@ def plan_gallery(sources, max_pairs: int = MAX_PAIRS, opacity: float = 0.5, log=
                 continue
             if mode == "or":
                 layers = (Layer(sa.name, sep.transfer_functions[0]), Layer(sb.name, sep.transfer_functions[1]))
-            else:
-                volume, tf = and_volume(sep, vols, eid)
-                derived[eid] = volume
-                volumes[eid] = volume
-                layers = (Layer(eid, tf),)
+            else:  # one AND group: the ray kernel's colour test per sample (glsl/lib/separable_tf.glsl)
+                layers = (Layer(sa.name, sep.transfer_functions[0], eid, sep.similarity),
+                          Layer(sb.name, sep.transfer_functions[1], eid, sep.similarity))
             entries.append(Entry(eid, label, mode, layers, verdict.reason,
                                  tuple(sep.transfer_functions[0].points[1, 1:4])))
     return Plan(sources, volumes, derived, analyses, entries, dropped, messages, time.perf_counter() - t0)

@@ -5,9 +5,12 @@ A gallery holds :class:`Source` volumes (a dataset name or a volume file), each 
 AND / OR pair of two registered volumes. An entry is a tuple of :class:`Layer`: one volume with
 one 1D TF each, drawn by the multi-volume renderer as one volume leaf per layer, so an OR entry
 is the renderer's own blend of intersecting volumes (thesis 3.2.3, equal to
-:func:`glvol.tf.combine`'s OR). An AND entry is one layer over a *derived* volume: the AND of
-the separable TF evaluated on the CPU per voxel (:func:`and_volume`), its opacity as the value,
-drawn through a linear TF (the colour test is not in the ray kernel yet; docs/tf.md says so).
+:func:`glvol.tf.combine`'s OR). An AND entry is two layers of one AND group (``Layer.group``):
+the scene gets a :class:`~glvol.scene.separable.SeparableGroup` and the ray kernel applies the
+colour test per sample (glsl/lib/separable_tf.glsl, SeparableTF.evaluate's rule). A combination
+keeps each AND entry's layers as a group of their own (not united with other entries' TFs).
+:func:`and_volume` (the AND evaluated per voxel into a derived volume) remains for
+``glvol bench gallery``'s reference render.
 
 :class:`View` is what a request may change: the entries combined (the union of their TFs per
 volume, :func:`union_tf`), an opacity scale and a colour for the combination, the view
@@ -29,6 +32,7 @@ from ..scene.camera import Camera
 from ..scene.io import BARE_KEY
 from ..scene.material import Phong
 from ..scene.scene import Leaf, Scene
+from ..scene.separable import SIMILARITY, SeparableGroup
 from ..scene.transfer import TransferFunction
 from ..scene.volume import Volume
 from ..tf.scene_table import scene_table
@@ -53,10 +57,14 @@ class Source:
 
 @dataclass(frozen=True)
 class Layer:
-    """One volume leaf of a render: a volume (a source's or a derived volume's name) and its 1D TF."""
+    """One volume leaf of a render: a volume (a source's or a derived volume's name) and its 1D TF;
+    ``group``: the AND group it belongs to (layers of one group are classified together), with its
+    ``similarity`` (glvol/scene/separable.py)."""
 
     volume: str
     tf: TransferFunction
+    group: str = None
+    similarity: float = SIMILARITY
 
 
 @dataclass(frozen=True)
@@ -73,12 +81,15 @@ class Entry:
     def to_json(self) -> dict:
         return {"id": self.id, "label": self.label, "kind": self.kind, "info": self.info,
                 "color": _hex(self.color),
-                "layers": [{"volume": l.volume, "name": l.tf.name, **scene_table(l.tf)} for l in self.layers]}
+                "layers": [{"volume": l.volume, "name": l.tf.name, **scene_table(l.tf),
+                            **({"group": l.group, "similarity": l.similarity} if l.group else {})}
+                           for l in self.layers]}
 
     @classmethod
     def from_json(cls, d: dict) -> "Entry":
         layers = tuple(Layer(l["volume"], TransferFunction(np.asarray(l["points"], float), l.get("unit_distance"),
-                                                           bool(l.get("relative", False)), name=l["name"]))
+                                                           bool(l.get("relative", False)), name=l["name"]),
+                             l.get("group"), l.get("similarity", SIMILARITY))
                        for l in d["layers"])
         return cls(d["id"], d["label"], d["kind"], layers, d.get("info", ""), parse_color(d.get("color", "#ffffff")))
 
@@ -210,19 +221,26 @@ def adjusted(tf: TransferFunction, opacity: float, color) -> TransferFunction:
 
 
 def combined_layers(entries: dict, view: View) -> list:
-    """The layers of ``view``: the entries' layers, TFs united per volume, then adjusted."""
+    """The layers of ``view``: the entries' layers, TFs united per volume, then adjusted. An AND
+    entry's layers stay as they are, one group per entry (an AND group's TFs united with other TFs
+    would classify something else)."""
     unknown = [e for e in view.entries if e not in entries]
     if unknown:
         raise ValidationError(f"unknown thumbnail id(s) {unknown}; this gallery has {len(entries)}: "
                               f"{', '.join(list(entries)[:12])}{' ...' if len(entries) > 12 else ''}")
-    by_volume = {}
+    by_volume, grouped = {}, []
     for e in view.entries:
         for layer in entries[e].layers:
-            by_volume.setdefault(layer.volume, []).append(layer.tf)
+            if layer.group is not None:
+                grouped.append(Layer(layer.volume, layer.tf, f"and_{e}", layer.similarity))
+            else:
+                by_volume.setdefault(layer.volume, []).append(layer.tf)
     layers = []
     for i, (volume, tfs) in enumerate(by_volume.items()):
         tf = union_tf(tfs, f"tf_{i}_{volume}")
         layers.append(Layer(volume, adjusted(tf, view.opacity, view.color)))
+    for l in grouped:
+        layers.append(Layer(l.volume, adjusted(l.tf, view.opacity, view.color), l.group, l.similarity))
     return layers
 
 
@@ -247,11 +265,23 @@ def volume_bounds(volumes) -> np.ndarray:
                              for i, v in enumerate(volumes)]).bounds())
 
 
+def layer_groups(layers) -> dict:
+    """AND groups of ``layers``: scene-file group name (``and_k``) -> (layer indices, similarity), in order."""
+    groups = {}
+    for i, l in enumerate(layers):
+        if l.group is not None:
+            groups.setdefault(l.group, ([], l.similarity))[0].append(i)
+    return {f"and_{k}": g for k, g in enumerate(groups.values())}
+
+
 def build_scene(layers, volumes: dict) -> Scene:
-    """The scene of ``layers``: one shaded volume leaf each, one headlight, black background (as :func:`scene_text`)."""
+    """The scene of ``layers``: one shaded volume leaf each, their AND groups, one headlight, black
+    background (as :func:`scene_text`)."""
     leaves = [Leaf(volume=volumes[l.volume], transfer_function=l.tf, shading=Phong(), name=f"layer_{i}")
               for i, l in enumerate(layers)]
-    return Scene(leaves, name="gallery")
+    groups = [SeparableGroup([leaves[i] for i in members], "and", similarity, name=name)
+              for name, (members, similarity) in layer_groups(layers).items()]
+    return Scene(leaves, name="gallery", separable=groups)
 
 
 def scene_text(layers, sources: dict, camera: Camera, step_factor: float, title: str = "gallery") -> str:
@@ -278,6 +308,9 @@ def scene_text(layers, sources: dict, camera: Camera, step_factor: float, title:
     for i, l in enumerate(layers):
         out += [f"[objects.layer_{i}]", f"volume = {json.dumps(l.volume)}",
                 f"transfer_function = \"layer_{i}\"", "shading = true", ""]
+    for name, (members, similarity) in layer_groups(layers).items():
+        out += [f"[separable.{name}]", f"leaves = {json.dumps([f'layer_{i}' for i in members])}", 'op = "and"',
+                f"similarity = {json.dumps(float(similarity))}", ""]
     return "\n".join(out)
 
 

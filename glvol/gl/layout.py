@@ -56,6 +56,8 @@ BINDINGS = {
     "BINDING_LINE_COUNTERS": 38,  # GPU feature lines: uint per kind, segments requested (may exceed capacity)
     "BINDING_LINE_COMMANDS": 39,  # GPU feature lines: LineDrawCommand per kind (the indirect draw buffer)
     "BINDING_LINE_TERMS": 40,  # GPU feature lines: vec4 per vertex, this view's (n . v, II(w, w), D_w k_r, 0)
+    "BINDING_DUAL_DEPTHS": 41,  # dual depth peeling: DualDepth per pixel (this pass's and the next pass's front and back)
+    "BINDING_DUAL_BACKS": 42,  # dual depth peeling: DualBack per pixel (the back layers peeled so far)
 }
 
 #: Texture and image units.
@@ -294,6 +296,27 @@ PEEL_DEPTH = np.dtype([
 ])
 
 
+#: DualDepth per pixel, std430 storage buffer BINDING_DUAL_DEPTHS (glsl/depthpeel/dual_state.glsl).
+DUAL_DEPTH = np.dtype([
+    ("front", "<u4"),
+    ("back", "<u4"),
+    ("next_front", "<u4"),
+    ("next_back", "<u4"),
+])
+
+#: The dual-peeling layer kernel's counters, std430 block DualStats at BINDING_RAY_STATS (glsl/depthpeel/dual_layer.comp).
+DUAL_STATS = np.dtype([
+    ("stat_samples", "<u4"),
+    ("stat_group_overflow_pixels", "<u4"),
+    ("stat_capped_pixels", "<u4"),
+    ("stat_max_layers", "<u4"),
+    ("stat_fragments", "<u4"),
+    ("stat_largest_group", "<u4"),
+    ("stat_back_overflow_pixels", "<u4"),
+    ("stat_largest_back", "<u4"),
+])
+
+
 def _std430_struct(fields: list, alignment: int) -> np.dtype:
     """A dtype of ``fields`` packed in order (their own alignment is 4 here) and padded to ``alignment``."""
     packed = np.dtype(fields)
@@ -315,6 +338,11 @@ def peel_group_record(capacity: int) -> np.dtype:
                            ("normal", "<u4", (capacity,))], 4)
 
 
+def dual_back_record(capacity: int) -> np.dtype:
+    """DualBack per pixel (DUAL_BACK_CAPACITY fragments), std430 BINDING_DUAL_BACKS (glsl/depthpeel/dual_state.glsl)."""
+    return peel_group_record(capacity)  # the same fields: a count and (t, meta, normal) per fragment
+
+
 #: GLSL struct or interface-block name -> (dtype, file under glsl/ declaring it, block layout rule).
 RECORDS = {
     "LeafRecord": (LEAF_RECORD, "lib/scene_records.glsl", "std430"),
@@ -324,6 +352,8 @@ RECORDS = {
     "RayStats": (RAY_STATS, "fraglist/raycast.comp", "std430"),
     "PeelStats": (PEEL_STATS, "depthpeel/layer.comp", "std430"),
     "PeelDepth": (PEEL_DEPTH, "depthpeel/peel_state.glsl", "std430"),
+    "DualDepth": (DUAL_DEPTH, "depthpeel/dual_state.glsl", "std430"),
+    "DualStats": (DUAL_STATS, "depthpeel/dual_layer.comp", "std430"),
     "SurfaceElement": (SURFACE_ELEMENT, "access/elements.glsl", "std430"),
     "AccessSums": (ACCESS_SUMS, "access/sums.glsl", "std430"),
     "BvhNode": (BVH_NODE, "lib/bvh.glsl", "std430"),
@@ -341,6 +371,7 @@ RECORDS = {
 SIZED_RECORDS = {
     "PeelRay": (peel_ray_record, "depthpeel/peel_state.glsl", "std430", "NUM_LEAVES"),
     "PeelGroup": (peel_group_record, "depthpeel/peel_state.glsl", "std430", "PEEL_GROUP_CAPACITY"),
+    "DualBack": (dual_back_record, "depthpeel/dual_state.glsl", "std430", "DUAL_BACK_CAPACITY"),
 }
 
 ALL = {**BINDINGS, **UNITS, **WORK_GROUPS, **CONSTANTS, **LEAF_FLAGS, **CSG_OP_CODES}

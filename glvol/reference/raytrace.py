@@ -28,6 +28,9 @@ from ..scene.scene import Scene
 from .csg import CSGTables, build_gaps
 from .intersect import _as_rays, leaf_geometry, ray_fragments
 from .shading import VolumeSampler, phong
+from ..scene.separable import and_groups, refuse_mip
+from ..tf.separable import combine
+from ..scene.transfer import OPAQUE_EPSILON
 
 MODES = ("composite", "mip")
 #: Most events (samples + surface hits) composited in one chunk of rays.
@@ -135,6 +138,7 @@ def trace_rays(scene, origins, directions, lights=(), step_factor=1.0, early_ter
     mat_sigma = np.array([0.0 if l.is_volume else l.material.extinction for l in leaves])
     mat_color = np.array([l.material.color for l in leaves], dtype=np.float64)
     samplers = {i: VolumeSampler(l) for i, l in enumerate(leaves) if l.is_volume}
+    separable = _separable_slots(scene, leaves, mode)
 
     L = gaps.t1 - gaps.t0
     vol_active = gaps.active & is_vol[None, :]
@@ -163,7 +167,7 @@ def trace_rays(scene, origins, directions, lights=(), step_factor=1.0, early_ter
         lo, hi = np.searchsorted(seg_ray, [r0, r1])
         sl = slice(lo, hi)
         ctx = dict(gaps=gaps, seg=seg[sl], seg_is_vol=seg_is_vol[sl], n_samp=n_samp[sl], O=O, D=D,
-                   lights=lights, samplers=samplers, vol_active=vol_active)
+                   lights=lights, samplers=samplers, vol_active=vol_active, separable=separable)
         if mode == "composite":
             ev = _segment_events(ctx, seg_mat_sigma, seg_mat_emit, L)
             if surf is not None:
@@ -265,6 +269,14 @@ def _expand_samples(ctx):
     return sseg, t, d
 
 
+def _separable_slots(scene, leaves, mode) -> list:
+    """The scene's AND groups as (leaf indices into ``leaves``, similarity) (glvol/scene/separable.py)."""
+    groups = and_groups(scene.separable)
+    refuse_mip(groups, mode)
+    index = {id(l): i for i, l in enumerate(leaves)}
+    return [([index[id(l)] for l in g.leaves], g.similarity) for g in groups]
+
+
 def _sample_volumes(ctx, sseg, t, want_u=False):
     """Evaluate all active volumes at the samples, one map_coordinates call per leaf."""
     gaps, seg, O, D = ctx["gaps"], ctx["seg"], ctx["O"], ctx["D"]
@@ -276,15 +288,41 @@ def _sample_volumes(ctx, sseg, t, want_u=False):
     sigma = np.zeros(K)
     emit = np.zeros((K, 3))
     us = {}
+    grouped = {li: k for k, (members, _) in enumerate(ctx.get("separable", ())) for li in members}
+    group_rgba = {}  # AND group -> (K, n, 4) straight TF RGBA of its leaves (NaN: not active)
+    group_emit = {}  # AND group -> (K, 3) sum sigma_i s_i of the leaves' sample colours (shaded where they are)
     for li, sampler in ctx["samplers"].items():
         m = np.nonzero(ctx["vol_active"][g, li])[0]
         if len(m) == 0:
             continue
         c, s, u = sampler.sample(p[m], view[m], ctx["lights"])
-        sigma[m] += s
-        emit[m] += s[:, None] * c
         if want_u:
             us[li] = (m, u)
+        if li in grouped and not want_u:
+            k = grouped[li]
+            members = ctx["separable"][k][0]
+            rgba = group_rgba.setdefault(k, np.full((K, len(members), 4), np.nan))
+            rgba[m, members.index(li)] = sampler.tf_rgba(u)
+            group_emit.setdefault(k, np.zeros((K, 3)))[m] += s[:, None] * c
+            continue
+        sigma[m] += s
+        emit[m] += s[:, None] * c
+    # AND groups (thesis 8.1): where every leaf of the group is active, the leaves' TF colours and
+    # opacities combine by glvol.tf.separable.combine (SeparableTF.evaluate's rule): one contribution,
+    # opacity min alpha_i per the group's common unit distance, the extinction-weighted mean of the
+    # sample colours (combine's colour where no leaf is shaded).
+    for k, rgba in group_rgba.items():
+        members, similarity = ctx["separable"][k]
+        m = np.nonzero(~np.isnan(rgba[:, :, 3]).any(axis=1))[0]
+        if len(m) == 0:
+            continue
+        out = combine(rgba[m], "and", similarity)
+        unit = ctx["samplers"][members[0]].unit
+        s = -np.log1p(-out[:, 3]) / unit
+        tau = -np.log1p(-np.clip(rgba[m, :, 3], 0.0, 1.0 - OPAQUE_EPSILON)).sum(axis=1) / unit
+        mixed = np.divide(group_emit[k][m], tau[:, None], out=np.zeros((len(m), 3)), where=(s > 0)[:, None])
+        sigma[m] += s
+        emit[m] += s[:, None] * mixed
     return ray, sigma, emit, us
 
 

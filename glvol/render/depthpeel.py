@@ -208,7 +208,7 @@ class PeelLayerPass:
         buffers.bind()
         bind_scene_resources(gpu, lights, buffers.output)
         set_uniforms(program, {
-            **segment_uniforms(camera, options),
+            **segment_uniforms(camera, options, gpu.scene),
             "viewportSize": (camera.width, camera.height),
             "firstLayer": bool(first),
             "lastLayer": bool(last),

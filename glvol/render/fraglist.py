@@ -226,7 +226,7 @@ class RaycastPass:
         pixel_buffer.bind_to_storage_buffer(b["BINDING_PIXELS"])
         self._stats.bind_to_storage_buffer(b["BINDING_RAY_STATS"])
         bind_scene_resources(gpu, lights, self._output)
-        set_uniforms(program, {**segment_uniforms(camera, options), "pixelCount": int(count), "viewportWidth": camera.width})
+        set_uniforms(program, {**segment_uniforms(camera, options, gpu.scene), "pixelCount": int(count), "viewportWidth": camera.width})
         groups = -(-count // layout.WORK_GROUPS["RAY_GROUP_SIZE"])
         if groups:
             program.run(group_x=groups)
@@ -328,14 +328,35 @@ class FragmentListRenderer(SceneRenderer):
         self.gpu.release()
 
 
-def render(scene: Scene, camera: Camera = None, options: RenderOptions = None, backend: str = None, **option_changes) -> np.ndarray:
+#: ``render(renderer=...)`` names -> renderer class (module, class name): fragment lists, single and dual peeling.
+RENDERERS = {"fraglist": (".fraglist", "FragmentListRenderer"), "depthpeel": (".depthpeel", "DepthPeelingRenderer"),
+             "dualpeel": (".dualpeel", "DualDepthPeelingRenderer")}
+
+
+def renderer_class(name: str) -> type:
+    """The renderer class of a :data:`RENDERERS` name; other names are refused."""
+    import importlib
+
+    from ..validation import ValidationError
+
+    if name not in RENDERERS:
+        raise ValidationError(f"renderer must be one of {', '.join(RENDERERS)}, got {name!r}")
+    module, cls = RENDERERS[name]
+    return getattr(importlib.import_module(module, __package__), cls)
+
+
+def render(scene: Scene, camera: Camera = None, options: RenderOptions = None, backend: str = None,
+           renderer: str = "fraglist", **option_changes) -> np.ndarray:
     """Render ``scene`` and return the (H, W, 4) float32 premultiplied RGBA image (row 0 = top).
 
-    ``option_changes`` are :class:`RenderOptions` fields (step_factor, max_fragments, ...).
+    ``renderer``: "fraglist" (single-pass fragment lists), "depthpeel" (depth peeling) or
+    "dualpeel" (dual depth peeling); all three draw the same image. ``option_changes`` are
+    :class:`RenderOptions` fields (step_factor, max_fragments, ...).
     """
+    cls = renderer_class(renderer)
     options = (options or RenderOptions()).with_(**option_changes) if option_changes else (options or RenderOptions())
     camera = camera or scene.camera or scene.default_camera()
-    renderer = FragmentListRenderer(scene, options, backend=backend)
+    renderer = cls(scene, options, backend=backend)
     try:
         return renderer.render(camera).image
     finally:

@@ -83,7 +83,7 @@ class GpuScene:
             made.append(tf_table)
             index = {id(l): i for i, l in enumerate(order)}
             csg = csg_layout(scene, index)
-            leaf_buffer = ctx.buffer(leaf_records(order, atlas, tf_table, csg))
+            leaf_buffer = ctx.buffer(leaf_records(order, atlas, tf_table, csg, scene.separable))
             csg_buffer = ctx.buffer(csg_records(csg))
             made += [leaf_buffer, csg_buffer]
             meshes = {}

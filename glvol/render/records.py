@@ -16,6 +16,7 @@ from ..errors import SceneError
 from ..gl.layout import CSG_NODE, CSG_OP_CODES, LEAF_FLAGS, LEAF_RECORD, LIGHT_RECORD
 from ..scene.camera import Camera
 from ..scene.scene import CSG_OPS, CSGNode, Leaf, Scene
+from ..scene.separable import and_groups, group_index, refuse_mip
 
 #: GPU value of an unbounded shadow ray (RenderOptions.shadow_length None).
 UNBOUNDED_SHADOW_LENGTH = 3.0e38
@@ -101,9 +102,11 @@ def tf_coordinate_map(tf, stored) -> tuple:
     return (hi - lo) / (d1 - d0), (lo - d0) / (d1 - d0)
 
 
-def leaf_records(order, atlas, tf_table, csg: CsgLayout) -> bytes:
-    """Pack LeafRecord structs (``LEAF_RECORD``) for ``order`` (GPU leaf order)."""
+def leaf_records(order, atlas, tf_table, csg: CsgLayout, separable=()) -> bytes:
+    """Pack LeafRecord structs (``LEAF_RECORD``) for ``order`` (GPU leaf order); ``separable``:
+    the scene's SeparableGroup list (info.w = 1 + the leaf's AND group, 0 for none)."""
     out = np.zeros(len(order), LEAF_RECORD)
+    group = group_index(separable, order)
     for i, leaf in enumerate(order):
         atlas_from_world = np.eye(4)
         gradient_to_world = np.eye(4)
@@ -158,7 +161,7 @@ def leaf_records(order, atlas, tf_table, csg: CsgLayout) -> bytes:
         record["volume_phong"] = shading
         record["atlas_voxel_lo"] = voxel_lo
         record["atlas_voxel_hi"] = voxel_hi
-        record["info"] = (flags, csg.leaf_parent[id(leaf)], csg.leaf_root[id(leaf)], 0)
+        record["info"] = (flags, csg.leaf_parent[id(leaf)], csg.leaf_root[id(leaf)], group[i] + 1)
         _check_finite_record(record, leaf)
     return out.tobytes()
 
@@ -254,7 +257,37 @@ def specialization(scene: Scene, order, csg: CsgLayout, camera: Camera, options)
         d["PRECOMPUTED_GRADIENTS"] = options.gradients == "precomputed"
     if num_volumes:
         d["ACTIVE_SLOTS"] = min(num_volumes, 4)  # volumes sampled from registers (segment.glsl)
+    groups = and_groups(scene.separable)
+    if groups:
+        check_separable(scene, groups, order, options)
+        # AND groups classified together per sample (glsl/lib/separable_tf.glsl); absent otherwise:
+        # the kernel of a scene without them is unchanged.
+        d["HAS_SEPARABLE"] = True
+        d["NUM_SEPARABLE_GROUPS"] = len(groups)
     return d
+
+
+def check_separable(scene: Scene, groups, order, options) -> None:
+    """What the kernel's AND groups do not draw, refused (SceneError): MIP (no classification to
+    combine) and a grouped leaf lit by l1 / l2 (not tested: the float64 references of the lighting
+    models, glvol.reference.lighting, do not combine groups)."""
+    refuse_mip(groups, options.mode)
+    lit = [l.name for g in groups for l in g.leaves if not l.emission_only]
+    if options.lighting in ("l1", "l2") and lit and scene.lights:
+        raise SceneError(f"separable AND group leaves {lit} under lighting {options.lighting!r}: AND groups are drawn "
+                         "under lighting 'phong' only; use it, or make the group's leaves emission_only")
+
+
+def separable_uniforms(scene: Scene) -> dict:
+    """Uniforms of ``glsl/lib/separable_tf.glsl`` (set only where the program has them): per AND
+    group its tolerance and its number of leaves."""
+    groups = and_groups(scene.separable)
+    if not groups:
+        return {}
+    similarity, count = [float(g.similarity) for g in groups], [len(g.leaves) for g in groups]
+    if len(groups) == 1:  # moderngl sets an array of one element from a scalar
+        return {"separableSimilarity": similarity[0], "separableLeafCount": count[0]}
+    return {"separableSimilarity": similarity, "separableLeafCount": count}
 
 
 def lighting_uniforms(options) -> dict:

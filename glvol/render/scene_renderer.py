@@ -18,7 +18,7 @@ from ..scene.camera import Camera
 from ..scene.scene import Scene
 from .gpu_scene import GpuScene
 from .options import RenderOptions
-from .records import lighting_uniforms
+from .records import lighting_uniforms, separable_uniforms
 
 
 def camera_uniforms(camera: Camera) -> dict:
@@ -48,9 +48,11 @@ def bind_scene_resources(gpu: GpuScene, lights, output) -> None:
     output.bind_to_image(layout.UNITS["IMAGE_UNIT_OUTPUT"], read=False, write=True)
 
 
-def segment_uniforms(camera: Camera, options: RenderOptions) -> dict:
-    """Uniforms of the camera and of the segment integration (glsl/lib/segment.glsl, lighting)."""
+def segment_uniforms(camera: Camera, options: RenderOptions, scene=None) -> dict:
+    """Uniforms of the camera and of the segment integration (glsl/lib/segment.glsl, lighting;
+    with ``scene``, its separable AND groups')."""
     return {
+        **(separable_uniforms(scene) if scene is not None else {}),
         **camera_uniforms(camera),
         "stepFactor": float(options.step_factor),
         "earlyTermination": float(options.early_termination),

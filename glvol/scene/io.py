@@ -142,6 +142,14 @@ Objects and csg nodes
     share one Volume/Mesh object. Csg nodes nest at most ``MAX_CSG_DEPTH``
     (128) levels (:data:`glvol.scene.scene.MAX_CSG_DEPTH`); a chain of one op
     flattens into one node with all the children.
+``separable``
+    Volume objects classified together per sample (thesis 8.1), a
+    :class:`~glvol.scene.separable.SeparableGroup`; their TFs need one unit distance::
+
+        [separable.grey_matter]
+        leaves = ["t1", "gm_map"]   # two or more rendered volume objects (registered volumes)
+        op = "and"                  # default; "and": only where all TFs are opaque and alike; "or": the blend
+        similarity = 0.25           # default; AND's tolerance in [0, 1]
 ``render_items``
     Top-level items of the scene. Default: every object, then every csg node,
     that is not a child of a csg node, each in file order. With an explicit
@@ -174,7 +182,8 @@ from .camera import LIGHT_KINDS, MAX_VIEWPORT, PROJECTIONS, Camera, Light
 from ..validation import in_range, one_line, range_text
 from .material import Material, Phong, Surface
 from .mesh import CYLINDER_SECTIONS, MESH_SUFFIXES, SPHERE_SUBDIVISIONS, TORUS_SECTIONS, Mesh
-from .scene import CSG_OPS, MAX_CSG_DEPTH, CSGNode, Leaf, Scene
+from .scene import CSG_OPS, MAX_CSG_DEPTH, CSGNode, Leaf, Scene, walk_items
+from .separable import OPS as SEPARABLE_OPS, SIMILARITY as SEPARABLE_SIMILARITY, SeparableGroup
 from .transfer import PRESETS, TransferFunction
 from .transform import as_affine, euler_xyz, scaling, translation
 from .volume import Volume
@@ -188,7 +197,7 @@ SPACING_SUFFIXES = (".npy", ".npz")
 
 TOP_KEYS = (
     "name", "background", "render_items", "camera", "render", "lights",
-    "volumes", "meshes", "transfer_functions", "materials", "objects", "csg",
+    "volumes", "meshes", "transfer_functions", "materials", "objects", "csg", "separable",
 )
 CAMERA_KEYS = ("eye", "target", "up", "fov_y", "projection", "ortho_height", "width", "height")
 VIEWPORT_KEYS = ("width", "height")
@@ -216,6 +225,7 @@ PHONG_KEYS = ("ambient", "diffuse", "specular", "shininess")
 OBJECT_KEYS = ("volume", "transfer_function", "material", "boundary", "shading", "emission_only", "transform")
 TRANSFORM_KEYS = ("translate", "rotate", "scale", "matrix")
 CSG_KEYS = ("op", "children")
+SEPARABLE_KEYS = ("leaves", "op", "similarity")
 
 
 class RenderSetup(NamedTuple):
@@ -614,10 +624,13 @@ class _Loader:
         items = self.render_items(parents)
         built = [self.build(n) for n in items]
 
+        separable = [self.separable_group(n, t, _join("separable", n), built)
+                     for n, t in self.section("separable").items()]
+
         camera = self.camera(d["camera"], render) if "camera" in d else None
         kwargs = {} if lights is None else {"lights": lights}
-        with self.model("scene"):
-            scene = Scene(built, background=background, camera=camera, name=name, **kwargs)
+        with self.model("separable" if separable else "scene"):
+            scene = Scene(built, background=background, camera=camera, name=name, separable=separable, **kwargs)
         return SceneFile(scene=scene, camera=camera, render=render, path=self.file)
 
     # -- camera, render, lights
@@ -935,6 +948,25 @@ class _Loader:
             if c not in self.object_specs and c not in self.csg_names:
                 raise self.error(_join(cw, i), f"no object or csg node named {c!r}; {self.defined_items()}")
         return {"op": op, "children": list(children), "where": where}
+
+    def separable_group(self, name, t, where, built) -> SeparableGroup:
+        """A [separable.NAME] table: objects (by name) that the scene renders, the op, the tolerance."""
+        self.keys(t, where, SEPARABLE_KEYS, required=("leaves",))
+        lw = _join(where, "leaves")
+        names = t["leaves"]
+        if not isinstance(names, list) or not all(isinstance(c, str) for c in names):
+            raise self.error(lw, f"expected an array of object names, found {_found(names)}")
+        rendered = {node.name: node for node, _ in walk_items(built) if isinstance(node, Leaf)}
+        for i, n in enumerate(names):
+            if n not in self.object_specs:
+                raise self.error(_join(lw, i), f"no object named {n!r}; defined objects: {_names(self.object_specs)}")
+            if n not in rendered:
+                raise self.error(_join(lw, i), f"object {n!r} is not rendered (not in render_items, nor under one)")
+        op = self.choice(t["op"], _join(where, "op"), SEPARABLE_OPS) if "op" in t else "and"
+        similarity = (self.number(t["similarity"], _join(where, "similarity"), lo=0.0, hi=1.0)
+                      if "similarity" in t else SEPARABLE_SIMILARITY)
+        with self.model(where):
+            return SeparableGroup([rendered[n] for n in names], op, similarity, name=name)
 
     def defined_items(self) -> str:
         return f"defined objects: {_names(self.object_specs)}; csg nodes: {_names(self.csg_names)}"

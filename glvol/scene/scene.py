@@ -217,6 +217,9 @@ def walk_items(items, scene_name: str = "scene"):
 class Scene:
     """Top-level items (leaves or CSG roots), lights, background and an optional default camera.
 
+    ``separable``: :class:`~glvol.scene.separable.SeparableGroup` objects, volume leaves whose
+    TFs combine per sample by AND or OR (thesis 8.1; leaves given by name are resolved here).
+
     An empty scene (``Scene()``, ``Scene([])``) is a scene being built: items come with
     :meth:`add`. It has no bounds (:meth:`bounds` and :meth:`default_camera` raise) and the
     renderers refuse it ("has nothing to render"), as the scene files refuse a file without
@@ -228,6 +231,8 @@ class Scene:
     background: tuple = (0.0, 0.0, 0.0)
     camera: Camera = None
     name: str = "scene"
+    #: SeparableGroup list (glvol/scene/separable.py): volume leaves classified together per sample.
+    separable: list = field(default_factory=list)
 
     def __post_init__(self):
         self.name = validation.name(self.name, "scene name")
@@ -240,6 +245,9 @@ class Scene:
         validation.instance(self.camera, f"{what}: camera", Camera, "e.g. Camera(eye, target, up)", optional=True)
         for _ in walk_items(self.items, self.name):  # types, each node once, no cycles, depth
             pass
+        from .separable import check_groups
+
+        self.separable = check_groups(self.separable, self.leaves(), self.name)
 
     def add(self, item):
         """Append a top-level item; the scene is unchanged when the item is rejected."""
