@@ -321,6 +321,13 @@ def _numbers(count: int, what: str):
     return parse
 
 
+def _names(text: str) -> list:
+    names = [t.strip() for t in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected NAME|ID[,NAME|ID...], got {text!r}")
+    return names
+
+
 def _planes(text: str) -> list:
     from glvol.access.mpr import ORIENTATIONS
 
@@ -334,7 +341,7 @@ def _planes(text: str) -> list:
 
 def _add_view_parsers(actions, number, backend_arg) -> None:
     """``area-safety``, ``trajectory``, ``mpr`` and ``view`` (thesis 6.2.3, 6.2.4, Table 6.2)."""
-    from glvol.access import area, palette
+    from glvol.access import PRESETS, area, palette
 
     def path_safety_arg(q, required=True):
         q.add_argument("--path-safety", required=required, metavar="DIR",
@@ -416,6 +423,11 @@ def _add_view_parsers(actions, number, backend_arg) -> None:
     thresholds(q)
     q.add_argument("--ct", metavar="FILE", help="the CT (bone shaded, faint soft tissue)")
     q.add_argument("--area", metavar="PLY", help="area-safety geometry: a translucent surface")
+    q.add_argument("--labels", metavar="FILE", help="label map for --label-meshes")
+    q.add_argument("--label-meshes", type=_names, default=None, metavar="NAME|ID[,...]",
+                   help="labels of --labels drawn as translucent surfaces (marching cubes, within the view radius)")
+    q.add_argument("--label-preset", choices=sorted(PRESETS), default=None,
+                   help="the level preset whose structure names --label-meshes may use (else label numbers)")
     q.add_argument("--preset", choices=sorted(palette.PRESETS), default="traffic",
                    help="colours: traffic (green/yellow/red) or blue_yellow (colour-blind)")
     q.add_argument("--opacity", type=_numbers(3, "SAFE,MEDIUM,UNSAFE"), default=None, metavar="S,M,U",
@@ -575,7 +587,7 @@ def cmd_mpr(args):
 
 def cmd_view(args):
     from glvol import io
-    from glvol.access import view
+    from glvol.access import PRESETS, view
     from glvol.access.files import SUMMARY, load_path_safety, read_summary
 
     out_dir = Path(args.output)
@@ -587,13 +599,30 @@ def cmd_view(args):
     summary = read_summary(args.path_safety)
     result = load_path_safety(args.path_safety, [args.kind])[args.kind]  # checks the volume before the render
     view.palette.thresholds_for(result.kind, args.safe_threshold, args.unsafe_threshold)
-    for path, what in ((args.ct, "--ct"), (args.area, "--area")):
+    for path, what in ((args.ct, "--ct"), (args.area, "--area"), (args.labels, "--labels")):
         if path is not None and not Path(path).is_file():
             from glvol.errors import GlvolError
 
             raise GlvolError(f"{what}: file not found: {path}")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if (args.labels is None) != (args.label_meshes is None):
+        from glvol.errors import ValidationError
+
+        raise ValidationError("--labels and --label-meshes go together (the label map and the labels to mesh)")
     radius = args.view_radius or 1.5 * result.grid.radius_mm
+    wanted = {}
+    if args.labels is not None:
+        table = PRESETS[args.label_preset]() if args.label_preset else None
+        for text in args.label_meshes:
+            label = _label(text, table, "--label-meshes")
+            wanted[(table.names.get(label) if table is not None else None) or f"label{label}"] = label
+        labels = io.load_volume(args.labels)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    meshes = []
+    if wanted:
+        start = time.perf_counter()
+        meshes = view.write_label_meshes(out_dir, labels, wanted, around=(result.grid.centre_world, radius))
+        print(f"glvol: {len(meshes)} label mesh(es) in {time.perf_counter() - start:.1f} s -> "
+              f"{', '.join(m.path.name for m in meshes)}", file=sys.stderr)
     source = Path(args.path_safety) / summary["kinds"][args.kind]["file"]
     frame = io.load_volume(source).patient_frame
     with io.files.atomic_output(volume_path) as tmp:  # nearest ROI values outside the ROI (glvol.access.view)
@@ -602,7 +631,7 @@ def cmd_view(args):
                      kind=result.kind, centre_world=result.grid.centre_world, ct_path=args.ct, area_path=args.area,
                      preset=args.preset, opacity=args.opacity or view.OPACITY, view_radius_mm=radius,
                      width=args.width, height=args.height, safe=args.safe_threshold, unsafe=args.unsafe_threshold,
-                     outside=summary["grid"].get("outside_roi_value", OUTSIDE_ROI))
+                     outside=summary["grid"].get("outside_roi_value", OUTSIDE_ROI), label_meshes=meshes)
     if not args.render:
         print(f"glvol: view scene -> {scene_path} (render it with glvol render {scene_path} -o view.png; "
               f"{SUMMARY} from {args.path_safety})", file=sys.stderr)

@@ -96,6 +96,95 @@ def test_the_rendered_view_shows_the_safe_half_in_the_safe_colour(glctx, view_fi
     assert np.all(left < 0.02)  # unsafe at opacity 0: nothing
 
 
+def label_map(folder) -> Volume:
+    """A 1 mm label map: a ball of label 2 (r 3 mm) at (-6, 0, 0) and a box of label 3 at +x."""
+    shape = (30, 30, 30)
+    m = grid(shape, 1.0)
+    labels = np.zeros(shape, dtype=np.uint8)
+    labels[ball(shape, m, (-6.0, 0, 0), 3.0)] = 2
+    labels[20:24, 12:18, 12:18] = 3
+    return Volume(labels, object_from_voxel=m, name="labels", patient_frame="RAS")
+
+
+def test_a_label_mesh_is_the_closed_surface_of_its_label():
+    from glvol.scene.mesh import Mesh, signed_volume
+
+    mesh = view.label_mesh(label_map(None), 2)
+    Mesh(mesh.vertices, mesh.faces, name="ball")  # refuses a surface that is not closed and 2-manifold
+    centre = mesh.vertices.mean(axis=0)
+    np.testing.assert_allclose(centre, (-6.0, 0, 0), atol=0.1)
+    radius = np.linalg.norm(mesh.vertices - (-6.0, 0, 0), axis=1)
+    assert radius.min() > 2.0 and radius.max() < 4.0
+    assert abs(signed_volume(mesh.vertices, mesh.faces)) == pytest.approx(4 / 3 * np.pi * 27, rel=0.2)
+
+
+def test_a_label_mesh_cropped_to_the_view_closes_at_the_crop():
+    from glvol.scene.mesh import Mesh
+
+    mesh = view.label_mesh(label_map(None), 2, around=((-8.0, 0, 0), 2.0))  # a cube x in [-10, -6]
+    Mesh(mesh.vertices, mesh.faces, name="cut ball")
+    # the ball reaches x = -3; the crop keeps whole voxels up to one beyond the cube (x = -5)
+    assert mesh.vertices[:, 0].max() <= -4.5 and mesh.vertices[:, 0].min() < -8.5
+
+
+def test_a_label_absent_from_the_map_is_refused():
+    from glvol.errors import AccessError
+
+    with pytest.raises(AccessError, match="label 7 of 'labels' has no voxel"):
+        view.label_mesh(label_map(None), 7)
+
+
+@pytest.fixture(scope="module")
+def label_scene(tmp_path_factory):
+    """A scene with the safety volume of ``view_files``' kind, the label map's two labels as meshes."""
+    folder = tmp_path_factory.mktemp("labels")
+    g = access.output_grid((0.0, 0.0, 0.0), 12.0, 1.0)
+    svv = access.PathSafety(access.KINDS["svv"], np.where(g.in_roi(), 100.0, np.nan), g)
+    io.save_volume(view.view_volume(svv), folder / "svv.nii.gz")
+    meshes = view.write_label_meshes(folder, label_map(None), {"ball": 2, "box": 3})
+    common = dict(safety_path=folder / "svv.nii.gz", roi_radius_mm=12.0, kind=access.KINDS["svv"],
+                  centre_world=(0, 0, 0), opacity=(0.0, 0.0, 0.0), view_radius_mm=15.0, width=48, height=48)
+    with_labels = view.write_scene(folder / "labels.toml", label_meshes=meshes, label_opacity=0.6, **common)
+    without = view.write_scene(folder / "plain.toml", **common)
+    return folder, meshes, with_labels, without
+
+
+def test_the_scene_holds_each_label_mesh_as_a_translucent_material_leaf(label_scene):
+    folder, meshes, path, _ = label_scene
+    assert [m.path.name for m in meshes] == ["label_ball.ply", "label_box.ply"]
+    leaves = {leaf.name: leaf for leaf in glvol.load_scene(path).scene.leaves()}
+    for m in meshes:
+        leaf = leaves[m.name]
+        assert leaf.material.surface.opacity == pytest.approx(0.6)
+        assert np.allclose(leaf.material.surface.color, m.colour)
+        assert leaf.boundary.triangle_count > 0
+    assert leaves["safety"].emission_only
+
+
+def test_the_rendered_view_shows_the_label_meshes_where_their_labels_lie(glctx, label_scene):
+    folder, meshes, with_labels, without = label_scene
+    view.render_scene(with_labels, folder / "labels.png")
+    view.render_scene(without, folder / "plain.png")
+    a, b = read_png(folder / "labels.png")[..., :3], read_png(folder / "plain.png")[..., :3]
+    assert np.all(b < 0.02)  # every safety class at opacity 0: an empty view
+    # seen from the front (+y), patient right (+x) on the image's left: the ball (x = -6) right of the
+    # centre (1.6 px per mm), the box (x = 20...23 mm of the grid, i.e. +5.5 ... +8.5) left of it
+    ball_px, box_px = a[24, 24 + 10], a[24, 24 - 11]
+    assert ball_px.max() > 0.1 and box_px.max() > 0.1
+    assert np.argmax(ball_px) == np.argmax(meshes[0].colour)
+    assert np.all(a[2, 2] < 0.02) and np.all(a[24, 24] < 0.02)  # nothing between the two
+
+
+def test_view_draws_label_meshes_from_the_command_line(case_dir, capsys):
+    out = case_dir / "view_labels"
+    rc, cap = run(["access", "view", "--path-safety", str(case_dir / "ps"), "--labels",
+                   str(case_dir / "labels.nii.gz"), "--label-meshes", "2,3", "--no-render", "-o", str(out)], capsys)
+    assert rc == 0, cap.err
+    leaves = {leaf.name for leaf in glvol.load_scene(out / "view.toml").scene.leaves()}
+    assert {"label_label2", "label_label3", "safety"} <= leaves
+    assert (out / "label_label2.ply").is_file() and (out / "label_label3.ply").is_file()
+
+
 def test_the_view_volume_holds_the_nearest_roi_value_outside_the_roi():
     g = access.output_grid((0.0, 0.0, 0.0), 5.0, 1.0)
     x = g.points_world().reshape(*g.shape, 3)
@@ -222,6 +311,9 @@ def test_path_safety_over_breathing_phases_is_never_safer_than_at_rest(glctx, ca
     (["area-safety", "-o", "OUT", "--labels", "LABELS", "--level-table", "LEVELS", "--target-label", "9",
       "--blocking", "0.1"], "is empty: no voxel carries label 9"),
     (["view", "-o", "OUT", "--kind", "bvv"], "no bvv volume"),
+    (["view", "-o", "OUT", "--label-meshes", "2"], "--labels and --label-meshes go together"),
+    (["view", "-o", "OUT", "--labels", "LABELS", "--label-meshes", "vessel"], "'vessel' is not a structure"),
+    (["view", "-o", "OUT", "--labels", "LABELS", "--label-meshes", "2,9"], "label 9 of"),
     (["area-safety", "-o", "OUT", "--labels", "LABELS", "--level-table", "LEVELS", "--target-label", "2",
       "--path-safety", "PS"], "computed for a target centred 7.0 mm away"),
 ])

@@ -62,3 +62,29 @@ def test_glvol_bench_access_quick_writes_every_section(tmp_path, glctx):
                    capture_output=True, timeout=600)
     records = json.loads(out.read_text())["records"]
     assert {r["section"] for r in records} == {"scaling", "accuracy", "chest"}
+    chest = {r["stage"] for r in records if r["section"] == "chest"}
+    assert chest == {"preprocess", "path safety", "area safety", "trajectory", "load CT + labels", "label meshes",
+                     "3D view", "MPR axial", "MPR coronal", "MPR sagittal"} or chest == {"-"}  # "-": the chest CT is missing
+
+
+def test_the_chest_section_times_every_stage_after_path_safety(glctx):
+    # The chest-CT liver case at a small ROI (20 mm: 21³ at 2 mm; the 2 cm lesion's ellipsoid reaches 11.6 mm)
+    # and tiny views: one timed row per stage, the MPR slices at the asked size.
+    from glvol import datasets
+
+    for name in ("chest_ct", "chest_labels"):
+        try:
+            datasets.path(name)
+        except datasets.DatasetMissing:
+            pytest.skip(f"dataset {name!r} not installed; install with: {datasets.install_command(name)}")
+    case, _ = bench.chest_case(20.0)
+    out, _ = bench._fast(case, ["svv"], glctx)
+    records = bench.chest_views(case, out["svv"], {"section": "chest"}, view_px=24, mpr_size_mm=40.0, mpr_pixel_mm=2.0)
+    rows = {r["stage"]: r for r in records}
+    assert list(rows) == ["area safety", "trajectory", "load CT + labels", "label meshes", "3D view", "MPR axial",
+                          "MPR coronal", "MPR sagittal"]
+    assert all(r["section"] == "chest" and r["seconds"] > 0 for r in records), records
+    assert rows["MPR sagittal"]["note"].startswith("20x20 px at 2 mm")  # 40 mm at 2 mm
+    assert rows["3D view"]["note"].startswith("24x24") and rows["3D view"]["note"].endswith("label meshes)")
+    assert "liver" not in rows["label meshes"]["note"] and "rib" in rows["label meshes"]["note"]  # safe: no mesh
+    assert rows["area safety"]["clusters"] >= 1 and "path safety" in rows["trajectory"]["note"]

@@ -19,11 +19,16 @@ scattering and casts no shadows (glvol.scene.Leaf, docs/rendering-model.md); no 
   false medium-safe shell;
 * the area-safety geometry (optional) as a material leaf with a translucent boundary surface
   (Fig. 6.9: "additionally displayed as translucent geometry in 3D");
+* label meshes (optional; Fig. 6.1(a), 6.9 show the vulnerable structures as surfaces): closed
+  iso-surfaces of chosen labels of a label map (:func:`label_mesh`: marching cubes of the label's
+  mask, smoothed and simplified by :func:`glvol.features.isosurface.iso_surface`), each a material
+  leaf with a translucent surface in the label's MPR colour (:func:`glvol.access.mpr.label_colours`);
 * a camera looking at the target's centroid from the patient's front (RAS +y), superior up.
 """
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +40,106 @@ from .kinds import ValueKind
 #: Default class opacities of the path-safety leaf (safe, medium, unsafe) per mm of path: Fig. 6.1(a)
 #: shows the safe and medium-safe paths only.
 OPACITY = (0.02, 0.04, 0.0)
+
+#: Label meshes: surface opacity, and the faces each is simplified to (a label of the chest CT at full
+#: resolution has 10⁵–10⁶ marching-cubes faces; the view needs its shape, not its voxel terraces).
+LABEL_OPACITY = 0.3
+LABEL_FACES = 20_000
+
+
+@dataclass(frozen=True)
+class LabelMesh:
+    """A label's surface for the 3D view: its scene-file name, mesh file and colour (RGB in [0, 1])."""
+
+    name: str
+    path: Path
+    colour: tuple
+
+
+def view_crop(volume, around=None) -> tuple:
+    """(lo, hi) voxel indices of ``volume`` covering the cube of half-side ``around[1]`` mm around
+    ``around[0]`` (whole voxels, clipped to the volume); the whole volume when ``around`` is None."""
+    from .blocking import index_box
+
+    shape = np.asarray(volume.shape)
+    if around is None:
+        return np.zeros(3, dtype=np.int64), shape
+    centre = validation.vector(around[0], "view centre")
+    radius = validation.number(around[1], "view radius", lo=0.0, lo_open=True, unit="mm")
+    lo, hi = index_box(np.asarray(volume.object_from_voxel, dtype=np.float64), (centre - radius, centre + radius), 0)
+    lo = np.clip(lo, 0, shape)
+    return lo, np.clip(hi, lo, shape)
+
+
+def label_mesh(labels, label: int, name: str = None, simplify_faces: int = LABEL_FACES, around=None):
+    """The closed surface of one label of a label map in world mm (a :class:`glvol.features.FeatureMesh`).
+
+    Parameters
+    ----------
+    labels : glvol.scene.Volume
+        The label map.
+    label : int
+        The label value.
+    name : str, optional
+    simplify_faces : int or None
+        Simplify to about this many faces (None: the raw marching-cubes surface).
+    around : ((3,) centre mm, radius mm), optional
+        Only the part within this cube (the view's surroundings); the surface closes at the cube's faces.
+
+    Raises
+    ------
+    glvol.errors.AccessError
+        No voxel carries the label (within ``around``).
+    """
+    from ..errors import AccessError
+    from ..features.isosurface import iso_surface
+    from ..scene import Volume
+
+    validation.instance(labels, "labels", Volume, "load one with glvol.datasets.volume or glvol.io.load_volume")
+    label = validation.integer(label, "label", lo=0)
+    lo, hi = view_crop(labels, around)
+    m = np.asarray(labels.object_from_voxel, dtype=np.float64)
+    box = np.asarray(labels.data[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]) == label
+    if not box.any():
+        where = "" if around is None else f" within {around[1]:g} mm of the view centre"
+        raise AccessError(f"label {label} of {labels.name!r} has no voxel{where}; nothing to mesh")
+    idx = np.argwhere(box)
+    lo = lo + idx.min(axis=0)
+    box = box[tuple(slice(a, b + 1) for a, b in zip(idx.min(axis=0), idx.max(axis=0)))]
+    shifted = m.copy()
+    shifted[:3, 3] = m[:3, :3] @ (lo - 1) + m[:3, 3]
+    # one voxel of 0 around the crop: the surface closes where the crop cuts the label, and a label that
+    # fills its box still has a value range around the iso level
+    mask = Volume(np.pad(box, 1).astype(np.float32), object_from_voxel=shifted, name=name or f"label {label}")
+    return iso_surface(mask, 0.5, simplify_faces=simplify_faces, name=mask.name, step=1)
+
+
+def write_label_meshes(folder, labels, wanted: dict, *, simplify_faces: int = LABEL_FACES, around=None) -> list:
+    """Write :func:`label_mesh` of each label as ``label_<name>.ply`` in ``folder`` (atomic) and return the
+    :class:`LabelMesh` list for :func:`scene_text`.
+
+    ``wanted`` maps a name (letters, digits, ``_``: the scene file's namespace) to a label value.
+    """
+    import re
+
+    import trimesh
+
+    from ..io.files import atomic_output
+    from .mpr import label_colours
+
+    folder = Path(folder)
+    meshes = {}
+    for name, label in wanted.items():  # every surface first: a missing label writes nothing
+        key = re.sub(r"[^A-Za-z0-9_]+", "_", validation.name(name, "label mesh name")).strip("_") or f"label{label}"
+        meshes[key] = (label, label_mesh(labels, label, key, simplify_faces, around))
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for key, (label, mesh) in meshes.items():
+        path = folder / f"label_{key}.ply"
+        with atomic_output(path, (".ply",)) as tmp:
+            trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(tmp, file_type="ply")
+        out.append(LabelMesh(f"label_{key}", path, tuple(float(c) for c in label_colours([label])[0])))
+    return out
 
 
 def view_volume(result, name: str = None, patient_frame: str = None):
@@ -67,7 +172,8 @@ def _toml_list(values) -> str:
 
 def scene_text(scene_path, safety_path, kind: ValueKind, centre_world, *, roi_radius_mm: float = None,
                ct_path=None, area_path=None, preset: str = "traffic", opacity=OPACITY, view_radius_mm: float = 120.0,
-               width: int = 384, height: int = 384, safe=None, unsafe=None, outside: float = -1.0, area_opacity: float = 0.25) -> str:
+               width: int = 384, height: int = 384, safe=None, unsafe=None, outside: float = -1.0, area_opacity: float = 0.25,
+               label_meshes=(), label_opacity: float = LABEL_OPACITY) -> str:
     """The TOML text of the 3D view's scene file (module docstring).
 
     Parameters
@@ -97,11 +203,16 @@ def scene_text(scene_path, safety_path, kind: ValueKind, centre_world, *, roi_ra
         The value outside the ROI (transparent).
     area_opacity : float
         The area-safety surface's opacity.
+    label_meshes : sequence of LabelMesh
+        Label surfaces (:func:`write_label_meshes`), each a translucent material leaf.
+    label_opacity : float
+        Their surfaces' opacity.
     """
     base = Path(scene_path).parent
     centre = validation.vector(centre_world, "view centre")
     radius = validation.number(view_radius_mm, "view radius", lo=0.0, lo_open=True, unit="mm")
     area_opacity = validation.number(area_opacity, "area-safety opacity", lo=0.0, hi=1.0)
+    label_opacity = validation.number(label_opacity, "label-mesh opacity", lo=0.0, hi=1.0)
     fov = 30.0
     distance = radius / np.tan(np.radians(fov / 2.0))
     eye = centre + np.array([0.0, distance, 0.0])
@@ -187,6 +298,24 @@ def scene_text(scene_path, safety_path, kind: ValueKind, centre_world, *, roi_ra
             "[objects.area]",
             'material = "area"',
             'boundary = "area"',
+        ]
+    for mesh in label_meshes:
+        validation.instance(mesh, "label mesh", LabelMesh, "write them with glvol.access.view.write_label_meshes")
+        lines += [
+            "",
+            f"[meshes.{mesh.name}]",
+            f'path = "{_path(mesh.path, base)}"',
+            "",
+            f"[materials.{mesh.name}]",
+            f"color = {_toml_list(mesh.colour)}",
+            "extinction = 0.0",
+            f"[materials.{mesh.name}.surface]",
+            f"color = {_toml_list(mesh.colour)}",
+            f"opacity = {label_opacity:g}",
+            "",
+            f"[objects.{mesh.name}]",
+            f'material = "{mesh.name}"',
+            f'boundary = "{mesh.name}"',
         ]
     return "\n".join(lines) + "\n"
 

@@ -24,9 +24,13 @@ difference (points), the blocking kinds' largest difference relative to each kin
 
 Section "chest": the chest CT liver case of the issue (TotalSegmentator labels, the liver-RFA preset,
 a 2 cm synthetic lesion in the liver, seed 0, output spacing 2 mm) at an ROI the brute force can
-finish here (r = 30 mm, 31³; ``--quick``: r = 12 mm, SVV only; ``--full``: r = 40 mm, 41³): the
+finish here (r = 30 mm, 31³; ``--quick``: r = 20 mm, SVV only; ``--full``: r = 40 mm, 41³): the
 preprocessing and the path-safety stage by each method, with the speedup and the class changes of the
-fast method against the brute force of the same run. Skipped (a note row) when the chest CT is not installed.
+fast method against the brute force of the same run; then, on the fast method's SVV, each later stage
+of the case end to end with its time (:func:`chest_views`): area safety, a trajectory's scores, loading
+the CT, the 3D view (``--quick`` 96², default 256², ``--full`` 384²) and the axial, coronal and sagittal
+MPR slices (``--quick`` 80 mm at 1 mm, else 160 mm at 0.5 mm). Skipped (a note row) when the chest CT
+is not installed.
 
 ``--quick`` (about a minute): the smallest sizes of each section, one timed run per setting.
 """
@@ -37,6 +41,8 @@ import time
 import warnings
 
 import numpy as np
+
+from .report import pyplot, save_figure
 
 #: Column sets of the printed tables, per section.
 COLUMNS = {
@@ -139,14 +145,15 @@ SIZES = {
     "quick": {"targets": (1.5, 2.5), "rois": (3.0, 5.0), "accuracy": (6.0, 2.0), "repeats": 1,
               "knobs": {"step_mm": (0.5, 1.0), "margin_mm": (0.0, 5.0), "cluster_mm": (0.0, 1.5),
                         "svv_band": (0.0, 10.0), "coarse_stride": (1, 2), "skip_empty": (False, True)},
-              "chest": (12.0, [["svv"]], False)},
+              "chest": (20.0, [["svv"]], False, {"view_px": 96, "mpr_size_mm": 80.0, "mpr_pixel_mm": 1.0})},
     "default": {"targets": (1.5, 2.5, 4.0), "rois": (4.0, 6.0, 8.0), "accuracy": (8.0, 2.0), "repeats": 3,
                 "knobs": {"step_mm": (0.5, 1.0, 2.0), "margin_mm": (0.0, 2.5, 5.0, 7.5),
                           "cluster_mm": (0.0, 1.0, 1.5, 2.0),
                           "svv_band": (0.0, 5.0, 10.0, 20.0), "coarse_stride": (1, 2, 4), "skip_empty": (False, True)},
-                "chest": (30.0, [["svv"], None], True)},
+                "chest": (30.0, [["svv"], None], True, {"view_px": 256, "mpr_size_mm": 160.0, "mpr_pixel_mm": 0.5})},
 }
-SIZES["full"] = {**SIZES["default"], "rois": (4.0, 6.0, 8.0, 12.0), "chest": (40.0, [["svv"], None], True)}
+SIZES["full"] = {**SIZES["default"], "rois": (4.0, 6.0, 8.0, 12.0),
+                 "chest": (40.0, [["svv"], None], True, {"view_px": 384, "mpr_size_mm": 160.0, "mpr_pixel_mm": 0.5})}
 
 
 def run_scaling(glctx, targets, rois, repeats: int, reference_work: float = 2e6) -> list:
@@ -279,8 +286,100 @@ def chest_case(roi_radius_mm: float, spacing_mm: float = 2.0):
     return case, time.perf_counter() - start
 
 
-def run_chest(glctx, radius: float, kinds_list, stride_row: bool) -> list:
-    """The chest section: the ROI radius (mm), the kind sets, whether to add a coarse-to-fine row."""
+#: A label gets a mesh in the chest section's 3D view when at least this many of its voxels lie in the view's cube.
+VIEW_LABEL_VOXELS = 100
+
+
+def _view_labels(labels, centre, radius) -> dict:
+    """Name → label of the liver-RFA preset's vulnerable and impassable labels (level > 0) with at least
+    :data:`VIEW_LABEL_VOXELS` voxels within the cube of half-side ``radius`` around ``centre``."""
+    from .. import access
+    from ..access.view import view_crop
+
+    table = access.chest_rfa_table()
+    lo, hi = view_crop(labels, (centre, radius))
+    values, counts = np.unique(labels.data[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]], return_counts=True)
+    return {table.names.get(int(v), f"label{int(v)}"): int(v) for v, n in zip(values, counts)
+            if v and n >= VIEW_LABEL_VOXELS and table.levels.get(int(v), table.default) > 0}
+
+
+def chest_views(case, svv, base: dict, view_px: int, mpr_size_mm: float, mpr_pixel_mm: float,
+                backend: str = None) -> list:
+    """The chest section's stages after path safety (thesis 6.2.3, 6.2.4, Table 6.2), each timed through
+    the public API on the fast method's SVV volume ``svv``: area safety (``area_safety`` with
+    ``path_safety_criterion``), a needle's scores (``trajectory_score``, through the largest safe
+    cluster's deepest vertex), loading the CT for the views, the label meshes of the vulnerable and
+    impassable structures in view (``view.write_label_meshes``), the 3D view (``view.write_scene`` and
+    ``view.render_scene`` at ``view_px``², the CT, the emission-only SVV, the label meshes and the
+    translucent area mesh),
+    and the axial, coronal and sagittal MPR slices (``mpr.render_slice``: CT, labels, SVV, contour) of
+    ``mpr_size_mm`` at ``mpr_pixel_mm``. Rows of ``base`` with the stage, its seconds and a note."""
+    import tempfile
+    from pathlib import Path
+
+    from .. import access, datasets, io
+    from ..access import mpr, view
+
+    rows = []
+
+    def row(stage, seconds, note, **extra):
+        rows.append({**base, "stage": stage, "kinds": "svv", "method": "-", "seconds": seconds, "note": note, **extra})
+
+    start = time.perf_counter()
+    geometry = access.area_safety(case.target, access.path_safety_criterion(svv))
+    s = geometry.summary()
+    row("area safety", time.perf_counter() - start,
+        f"{s['vertices']} vertices, {s['safe_vertices']} safe, {s['clusters']} clusters, "
+        f"{geometry.distance_mm:.3g} mm extrusion", clusters=s["clusters"])
+    centre = geometry.ellipsoid.centre_world
+    if s["clusters"]:
+        i = geometry.deepest_vertex(0)
+        entry = geometry.base_world[i] + 0.9 * geometry.extrusion_mm[i] * geometry.normals_world[i]
+        start = time.perf_counter()
+        score = access.trajectory_score(entry, centre, {"svv": svv}, geometry)
+        row("trajectory", time.perf_counter() - start,
+            f"through cluster {score.cluster}: path safety {score.path_safety['svv']:.1f} %, area safety "
+            f"{score.area_safety_percent:.1f} %")
+    else:
+        row("trajectory", 0.0, "skipped: no safe cluster")
+    start = time.perf_counter()
+    ct_path = datasets.path("chest_ct")
+    ct = io.load_volume(ct_path)
+    labels = datasets.volume("chest_labels")
+    row("load CT + labels", time.perf_counter() - start, "for the views (label meshes, the MPR overlay)")
+    view_radius = 1.5 * svv.grid.radius_mm
+    with tempfile.TemporaryDirectory(prefix="glvol-bench-access-") as tmp:
+        tmp = Path(tmp)
+        start = time.perf_counter()
+        wanted = _view_labels(labels, centre, view_radius)
+        meshes = view.write_label_meshes(tmp, labels, wanted, around=(centre, view_radius))
+        row("label meshes", time.perf_counter() - start,
+            f"{len(meshes)} vulnerable or impassable labels within {view_radius:g} mm: {', '.join(wanted)}")
+        start = time.perf_counter()
+        io.save_volume(view.view_volume(svv, patient_frame=ct.patient_frame), tmp / "safety.nii.gz")
+        geometry.save_ply(tmp / "area.ply")
+        view.write_scene(tmp / "view.toml", safety_path=tmp / "safety.nii.gz", kind=svv.kind, centre_world=centre,
+                         roi_radius_mm=svv.grid.radius_mm, ct_path=ct_path, area_path=tmp / "area.ply",
+                         view_radius_mm=view_radius, width=view_px, height=view_px, label_meshes=meshes)
+        written = time.perf_counter() - start
+        stats = view.render_scene(tmp / "view.toml", tmp / "view.png", backend=backend)
+        seconds = time.perf_counter() - start
+        render_s = stats["timings_ms"]["total"] / 1000
+        row("3D view", seconds,
+            f"{view_px}x{view_px}: files {written:.2f} s, scene load + upload {seconds - written - render_s:.2f} s, "
+            f"render {render_s:.2f} s (CT, emission-only SVV, area mesh, {len(meshes)} label meshes)")
+    layers = mpr.Layers(grey=(ct.data, ct.object_from_voxel), labels=((labels.data, labels.object_from_voxel),),
+                        safety=svv, area=geometry)
+    for name, plane in mpr.standard_planes(centre, mpr_size_mm, mpr_pixel_mm).items():
+        start = time.perf_counter()
+        image = mpr.render_slice(plane, layers)
+        row(f"MPR {name}", time.perf_counter() - start, f"{image.shape[1]}x{image.shape[0]} px at {mpr_pixel_mm:g} mm")
+    return rows
+
+
+def run_chest(glctx, radius: float, kinds_list, stride_row: bool, views: dict = None, backend: str = None) -> list:
+    """The chest section: the ROI radius (mm), the kind sets, whether to add a coarse-to-fine row, and
+    the sizes of the stages after path safety (:func:`chest_views`'s keywords; None: path safety only)."""
     from ..access import gpu
 
     try:
@@ -292,6 +391,7 @@ def run_chest(glctx, radius: float, kinds_list, stride_row: bool) -> list:
     records = [{**base, "stage": "preprocess", "kinds": "-", "method": "-", "seconds": prep_s,
                 "note": f"ROI {radius:g} mm, output 2 mm, step {case.step_mm:.3g} mm"}]
     configs = [("fast", {})] + ([("fast, stride 4", {"coarse_stride": 4})] if stride_row else [])
+    svv = None  # the fast method's SVV volume, for the stages after path safety
     for kinds in kinds_list:
         label = ",".join(kinds) if kinds else "all four"
         stats = gpu.RunStats()
@@ -308,6 +408,11 @@ def run_chest(glctx, radius: float, kinds_list, stride_row: bool) -> list:
                             "speedup_vs_brute": t_brute / seconds, "clusters": report.cluster_elements,
                             "band_voxels": report.band_voxels, "note": "; ".join(report.fallbacks),
                             **compare(out, brute)})
+            if name == "fast" and svv is None and "svv" in out:
+                svv = out["svv"]
+    if views is not None:
+        records += (chest_views(case, svv, base, backend=backend, **views) if svv is not None else
+                    [{**base, "stage": "views", "note": "skipped: no SVV volume (the kinds computed hold no svv)"}])
     return records
 
 
@@ -321,7 +426,7 @@ def run(quick=False, full=False, backend=None):
     sections = [lambda: run_scaling(glctx, sizes["targets"], sizes["rois"], sizes["repeats"],
                                     2e5 if quick else 2e6),
                 lambda: run_accuracy(glctx, *sizes["accuracy"], sizes["knobs"], sizes["repeats"]),
-                lambda: run_chest(glctx, *sizes["chest"])]
+                lambda: run_chest(glctx, *sizes["chest"], backend=backend)]
     records = []
     for section in sections:
         start = machine()["load_average"]
@@ -338,26 +443,15 @@ def plot(records: list, out_dir) -> list:
     (class changes against time for the fast method's knobs)."""
     from pathlib import Path
 
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("glvol: warning: matplotlib is not installed; no access plots written")
+    plt = pyplot("access")
+    if plt is None:
         return []
-    from ..io.files import atomic_output
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
 
     def save(fig, name):
-        path = out_dir / name
-        with atomic_output(path) as tmp:
-            fig.savefig(tmp, dpi=120, format="png")
-        plt.close(fig)
-        written.append(str(path))
+        written.append(str(save_figure(fig, out_dir / name)))
 
     scaling = [r for r in records if r.get("section") == "scaling"]
     if scaling:

@@ -48,6 +48,7 @@ from ..carm.simulate import ViewSpec, XraySimulator, random_specs
 from ..carm.study import WRONG_POSE_DEG, WRONG_POSE_MM, evaluate_view, summarize
 from ..drr.carm import CArm
 from ..errors import GlvolError
+from .report import pyplot, save_figure
 
 #: TV-L1 iteration counts compared (0: a Gaussian of σ = r/2 instead).
 ITERATIONS = (0, 10, 30, 100)
@@ -288,26 +289,15 @@ def plot(records: list, out_dir) -> list:
     error against the occluded share (beads and ChArUco), final against initial mTRE of the registration."""
     from pathlib import Path
 
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("glvol: warning: matplotlib is not installed; no carm plots written")
+    plt = pyplot("carm")
+    if plt is None:
         return []
-    from ..io.files import atomic_output
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
 
     def save(fig, name):
-        path = out_dir / name
-        with atomic_output(path) as tmp:
-            fig.savefig(tmp, dpi=120, format="png")
-        plt.close(fig)
-        written.append(str(path))
+        written.append(str(save_figure(fig, out_dir / name)))
 
     summary = [r for r in records if r.get("section") == "summary"]
     if summary:

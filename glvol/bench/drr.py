@@ -62,6 +62,7 @@ from ..drr import contributions
 from ..drr.gpu import SAME_GRADIENT_AS, DrrRenderer
 from ..gl.context import shared_context
 from ..phantoms import pelvis_ct
+from .report import pyplot, save_figure
 
 TIMING_COLUMNS = [("volume", "volume"), ("detector", "detector"), ("step_mm", "d mm"), ("drr_ms", "DRR ms"),
            ("f_ms", "f = E ms"), ("ad_central_ms", "AD central ms"), ("ad_precomputed_ms", "AD precomp. ms"),
@@ -384,12 +385,8 @@ def plot(records: list, out_dir) -> list:
         renderer.release()
     rows = [r for r in records if r.get("section") == "accuracy" and r.get("h") is not None or
             r.get("section") == "accuracy" and str(r.get("method", "")).startswith("AD")]
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = pyplot("DRR")
+    if plt is None:
         return written
     if rows:
         fig, ax = plt.subplots(figsize=(6, 4))
@@ -406,6 +403,5 @@ def plot(records: list, out_dir) -> list:
         ax.legend(fontsize=7)
         fig.tight_layout()
         written.append(out_dir / "drr_accuracy.png")
-        fig.savefig(written[-1], dpi=100)
-        plt.close(fig)
+        save_figure(fig, written[-1])
     return written

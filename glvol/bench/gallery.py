@@ -39,6 +39,7 @@ from ..gallery.build import load_source, plan_gallery
 from ..gallery.model import Layer, View, adjusted, and_volume, union_tf, view_camera, volume_bounds
 from ..gallery.render import render_layers
 from ..scene.transfer import TransferFunction
+from .report import pyplot, save_figure
 
 TIERS = {
     "quick": {"size": 32, "runs": 2, "sizes": (16, 32), "steps": (0.5, 1.0, 2.0), "ref_step": 0.25,
@@ -307,13 +308,8 @@ def _timed(layers, volumes, camera, step, glctx, time_ms):
 
 def plot(records: list, out_dir) -> list:
     """Accuracy against time (step factor, thumbnail size) as PNG, when matplotlib is installed."""
-    try:
-        import matplotlib
-        import matplotlib.ticker
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = pyplot("gallery")
+    if plt is None:
         return []
     rows = [r for r in records if r.get("section") == "accuracy"]
     if not rows:
@@ -329,10 +325,9 @@ def plot(records: list, out_dir) -> list:
     ax.set_xlabel("frame time, ms")
     ax.set_ylabel("RGB pixel difference, %")
     ax.set_xscale("log")
-    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.xaxis.set_minor_formatter(plt.NullFormatter())
     ax.legend()
     fig.tight_layout()
     path = out_dir / "gallery_accuracy.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path)
     return [path]

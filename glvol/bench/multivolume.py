@@ -35,6 +35,7 @@ from ..render.dualpeel import DualDepthPeelingRenderer
 from ..render.fraglist import FragmentListRenderer
 from ..render.options import RenderOptions
 from . import scenes as bench_scenes
+from .report import pyplot, save_figure
 
 #: renderer variants: name -> (class, option changes)
 RENDERERS = {"fraglist": (FragmentListRenderer, {}), "depthpeel": (DepthPeelingRenderer, {}),
@@ -366,12 +367,8 @@ def run(quick=False, full=False, backend=None, sections=None):
 
 def plot(records: list, out_dir) -> list:
     """PNG plots of the scaling sections (matplotlib, if installed); returns the files written."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = pyplot("multivolume")
+    if plt is None:
         return []
     from pathlib import Path
 
@@ -392,8 +389,7 @@ def plot(records: list, out_dir) -> list:
         b.set(xscale="log", xlabel="overlapping volumes", ylabel="volume Msamples/s", title="fragment lists: samples/s")
         fig.tight_layout()
         written.append(out_dir / "multivolume_volumes.png")
-        fig.savefig(written[-1], dpi=100)
-        plt.close(fig)
+        save_figure(fig, written[-1])
     depth = [r for r in records if r.get("section") == "depth" and isinstance(r.get("boxes"), int)]
     if depth:
         fig, a = plt.subplots(figsize=(5, 4))
@@ -406,6 +402,5 @@ def plot(records: list, out_dir) -> list:
         a.legend()
         fig.tight_layout()
         written.append(out_dir / "multivolume_depth.png")
-        fig.savefig(written[-1], dpi=100)
-        plt.close(fig)
+        save_figure(fig, written[-1])
     return written

@@ -32,6 +32,7 @@ from ..render.bvh import GpuBvh, SceneBvh, trace_hits
 from ..render.fraglist import FragmentListRenderer
 from ..render.options import RenderOptions
 from ..scene import Camera, Difference, Leaf, Light, Material, Mesh, Scene, TransferFunction, Volume, transform
+from .report import pyplot, save_figure
 
 TIERS = {
     "quick": {"triangles": (20480, 102400), "repeats": 2, "rays": 1024, "viewport": 48},
@@ -161,16 +162,9 @@ def plot(records: list, out_dir) -> list:
     """``raytrace_bvh.png``: build time and GPU memory against triangles, log-log."""
     from pathlib import Path
 
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("glvol: warning: matplotlib is not installed; no raytrace plot written")
+    plt = pyplot("raytrace")
+    if plt is None:
         return []
-    from ..io.files import atomic_output
-
     rows = sorted((r for r in records if r.get("section") == "bvh_build"), key=lambda r: r["triangles"])
     if not rows:
         return []
@@ -188,7 +182,5 @@ def plot(records: list, out_dir) -> list:
     b.set_title("BVH nodes + triangles")
     fig.tight_layout()
     path = out_dir / "raytrace_bvh.png"
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
-    plt.close(fig)
+    save_figure(fig, path)
     return [str(path)]

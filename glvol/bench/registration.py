@@ -69,6 +69,7 @@ from ..gl.context import shared_context
 from ..phantoms import pelvis_ct
 from ..registration import Registration, RegistrationError, RegistrationOptions
 from .drr_peers import PEERS, independent_drr
+from .report import pyplot, save_figure
 
 COLUMNS = {
     "targets": [("targets", "targets"), ("made_by", "made by"), ("noise", "noise"), ("views", "views"),
@@ -477,12 +478,8 @@ def run(quick=False, full=False, backend=None, json_path=None, cluster=None, qui
 
 def plot(records: list, out_dir) -> list:
     """Scatter of initial vs final mTRE and the success curve per (targets, method) (Figures 5.3–5.4) as PNG."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = pyplot("registration")
+    if plt is None:
         return []
     runs = [r for r in records if r.get("section") == "run"]
     columns = [(t, m) for t, m in runs_of() if any(r["targets"] == t and r["method"] == m for r in runs)]
@@ -515,6 +512,5 @@ def plot(records: list, out_dir) -> list:
     fig.suptitle(runs[0]["dataset"])
     fig.tight_layout()
     path = out_dir / "registration_scatter.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path)
     return [path]

@@ -1,10 +1,11 @@
-"""Benchmark records: timing helpers, JSON output, readable tables."""
+"""Benchmark records: timing helpers, JSON output, readable tables, plot files."""
 from __future__ import annotations
 
 import json
 import os
 import platform
 import statistics
+import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
@@ -66,3 +67,33 @@ def print_table(records: list, columns: list, title: str = "") -> None:
     if title:
         print(f"\n{title}  ({machine()['time']}, load {machine()['load_average']})\n")
     print(format_table(records, columns))
+
+
+def pyplot(what: str):
+    """``matplotlib.pyplot`` on the Agg backend (no display needed), or None when matplotlib is not
+    installed: then one warning line says that no ``what`` plots are written."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print(f"glvol: warning: matplotlib is not installed (pip install 'glvol[bench]'); no {what} plots written",
+              file=sys.stderr)
+        return None
+    return plt
+
+
+def save_figure(fig, path) -> Path:
+    """``fig`` as a PNG at ``path`` (its folder made), written atomically so that no half-written plot
+    stands at ``path``, then closed; returns the path."""
+    import matplotlib.pyplot as plt
+
+    from ..io.files import atomic_output
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
+    plt.close(fig)
+    return path

@@ -33,6 +33,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from .report import pyplot, save_figure
+
 COLUMNS = {
     "throughput": [("setup", "setup"), ("workers", "workers"), ("lp_threads", "LP_NUM_THREADS"),
                    ("drr_per_s", "DRRs/s"), ("drr_per_s_per_worker", "DRRs/s per worker"),
@@ -179,12 +181,8 @@ def run(quick=False, full=False, backend=None, json_path=None, quiet=False):
 
 def plot(records: list, out_dir) -> list:
     """DRRs per second and registrations per minute per setup (bars), as ``scale.png``."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = pyplot("scale")
+    if plt is None:
         return []
     rows = [r for r in records if r.get("section") == "throughput"]
     if not rows:
@@ -206,6 +204,5 @@ def plot(records: list, out_dir) -> list:
                  f"load {case.get('load_average', '')}", fontsize=9)
     fig.tight_layout()
     path = out_dir / "scale.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path)
     return [path]
