@@ -547,3 +547,29 @@ def run(quick=False, full=False, backend=None):
     records += run_frame_time(glctx, quick, full)
     records += run_line_cost(glctx, quick, full)
     return records, {"quality": COLUMNS, "frame time": FRAME_COLUMNS, "line cost": LINE_COST_COLUMNS}
+
+
+def plot(records: list, out_dir) -> list:
+    """``adaptive_quality.png``: SSIM against the ray fraction per sampling method (the mean over the
+    scenes where it was taken, else each scene: the twin of thesis Fig. 4.4)."""
+    from pathlib import Path
+
+    from .report import pyplot, save_figure
+
+    rows = [r for r in records if r.get("section") == "quality" and r.get("ssim") is not None
+            and r.get("fraction") is not None]
+    means = [r for r in rows if str(r.get("scene", "")).startswith("mean of")]
+    rows = means or rows
+    plt = pyplot("adaptive") if rows else None
+    if plt is None:
+        return []
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for key in dict.fromkeys((r["scene"], r["method"]) for r in rows):
+        sel = sorted((r for r in rows if (r["scene"], r["method"]) == key), key=lambda r: r["fraction"])
+        ax.plot([100.0 * r["fraction"] for r in sel], [r["ssim"] for r in sel], "o-",
+                label=key[1] if means else f"{key[0]}: {key[1]}")
+    ax.set(xscale="log", xlabel="rays traced (% of the pixels)", ylabel="SSIM against the full render",
+           title="glvol bench adaptive: quality against rays")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return [save_figure(fig, Path(out_dir) / "adaptive_quality.png")]

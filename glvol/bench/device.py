@@ -10,6 +10,8 @@
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from ..gl import layout
@@ -134,3 +136,21 @@ def vtk_records(volume, tf, camera, base, repeats, glvol_times) -> list:
                     "max_ms": times[-1], "ratio_to_glvol": median / glvol_times[label]["median_ms"],
                     "vtk": r.info})
     return out
+
+
+def plot(records: list, out_dir) -> list:
+    """``device.png``: sample rate of each case against the raw trilinear fetch (bars, Msamples/s)."""
+    from .report import pyplot, save_figure
+
+    rows = [r for r in records if r.get("msamples_per_s")]
+    plt = pyplot("device") if rows else None
+    if plt is None:
+        return []
+    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    ax.barh([r["case"] for r in rows][::-1], [r["msamples_per_s"] for r in rows][::-1], color="tab:blue")
+    for i, r in enumerate(rows[::-1]):
+        ax.annotate(f"{r['ratio_to_raw']:.2f} of raw" if r.get("ratio_to_raw") is not None else "",
+                    (r["msamples_per_s"], i), xytext=(3, 0), textcoords="offset points", va="center", fontsize=8)
+    ax.set(xlabel="Msamples/s", title=f"glvol bench device: {rows[0]['volume']}, {rows[0]['viewport']}")
+    fig.tight_layout()
+    return [save_figure(fig, Path(out_dir) / "device.png")]

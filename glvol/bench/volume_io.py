@@ -97,3 +97,30 @@ def run(quick=False, full=False, backend=None):
         records.append({**base, "format": "NIfTI-2 as glvol writes it, rotated affine", "case": "accuracy", **write,
                         "affine_error_mm": _far_corner_error(kept, rotated, volume.shape)})
     return records, COLUMNS
+
+
+def plot(records: list, out_dir) -> list:
+    """``volume_io.png``: read and write throughput per format (MB/s of voxel data) and the file size."""
+    from .report import pyplot, save_figure
+
+    rows = [r for r in records if r.get("case") in ("read", "write") and r.get("mb_per_s")]
+    plt = pyplot("volume I/O") if rows else None
+    if plt is None:
+        return []
+    formats = list(dict.fromkeys(r["format"] for r in rows))
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8))
+    y = np.arange(len(formats))
+    for offset, case in ((-0.2, "read"), (0.2, "write")):
+        by = {r["format"]: r["mb_per_s"] for r in rows if r["case"] == case}
+        a.barh(y + offset, [by.get(f, 0.0) for f in formats], height=0.4, label=case)
+    a.set_yticks(y, formats, fontsize=8)
+    a.invert_yaxis()
+    a.set(xlabel="MB/s of voxel data", title="read and write")
+    a.legend()
+    sizes = {r["format"]: r["file_mb"] for r in rows if r.get("file_mb")}
+    b.barh(y, [sizes.get(f, 0.0) for f in formats], color="tab:grey")
+    b.set_yticks(y, formats, fontsize=8)
+    b.invert_yaxis()
+    b.set(xlabel="file size (MB)", title=rows[0]["volume"])
+    fig.tight_layout()
+    return [save_figure(fig, Path(out_dir) / "volume_io.png")]
