@@ -104,6 +104,8 @@ def add_parser(sub, number, backend_arg) -> None:
                            help="with --phases: largest craniocaudal displacement (default 10)")
     breathing.add_argument("--falloff", type=number(float, lo=0.0, lo_open=True), default=None, metavar="MM",
                            help="with --phases: Gaussian falloff of the motion around the target (default 80)")
+    q.add_argument("--workers", type=number(int, lo=0), metavar="N", help="brute method: the output voxels in chunks "
+                   "as tasks on N local Dask worker processes (0: the tasks in this process; docs/scale.md)")
     backend_arg(q)
     q.set_defaults(func=cmd_path_safety)
     _add_view_parsers(actions, number, backend_arg)
@@ -234,7 +236,11 @@ def cmd_path_safety(args):
         start = time.perf_counter()
         run = dict(glctx=glctx, chunk_seconds=args.chunk_seconds, progress=args.progress, stats=stats)
         reports = []  # the fast method's report of each phase (one without --phases)
-        if args.method == "fast":
+        if args.workers is not None:  # output chunks as Dask tasks (glvol.batch.access_tasks, docs/scale.md)
+            from glvol.batch.access_tasks import cluster_compute
+
+            compute = cluster_compute(args.workers, args.method, run, args.backend)
+        elif args.method == "fast":
             def compute(c, k):
                 reports.append(refine.RefinementReport())
                 return refine.path_safety_fast(c, k, coarse_stride=args.coarse_stride, report=reports[-1], **run)

@@ -60,6 +60,9 @@ def add_cluster_args(p, number, workers_default_text: str = "one per core") -> N
                             f"{workers_default_text}); 0 runs the tasks in this process, without Dask")
     group.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="use the workers of a running Dask scheduler")
     group.add_argument("--scheduler-file", metavar="PATH", help="use the scheduler of a Dask scheduler file")
+    group.add_argument("--gpus-per-node", type=number(int, lo=1), metavar="G",
+                       help="worker i of a node renders on EGL device i mod G (default: the node's hardware EGL "
+                            "devices when there are two or more, else the default device; glvol info lists them)")
     group.add_argument("--quiet", action="store_true", help="no progress output (failures are still reported)")
 
 
@@ -72,7 +75,7 @@ def cluster_spec(args, workers_default=None):
     if workers is None and not (args.scheduler or args.scheduler_file):
         workers = workers_default
     return ClusterSpec(workers=workers, scheduler=args.scheduler, scheduler_file=args.scheduler_file,
-                       backend=getattr(args, "backend", None))
+                       backend=getattr(args, "backend", None), gpus_per_node=getattr(args, "gpus_per_node", None))
 
 
 def add_parser(sub, number, backend_arg) -> None:
@@ -168,7 +171,8 @@ def _dataset(args):
     try:
         with open_cluster(spec) as cluster:  # first: an unreachable scheduler fails before the CT is read
             note(cluster.description, quiet)
-            renderers = sorted({f"{i['renderer']} ({i['backend']}, LP_NUM_THREADS={i['LP_NUM_THREADS']})"
+            renderers = sorted({f"{i['renderer']} ({i['backend']} device {i['device']}, "
+                                f"LP_NUM_THREADS={i['LP_NUM_THREADS']})"
                                 for i in cluster.worker_info()})  # a worker without OpenGL fails here
             note(f"workers' OpenGL: {'; '.join(renderers)}", quiet)
             t0 = time.perf_counter()

@@ -326,7 +326,17 @@ def cmd_info(args):
         _print_fields(io.describe_volume(io.load_volume(args.file, series=args.series),
                                          io.format_of(args.file).name), args.json)
         return
-    _print_fields(glvol.device_info(args.backend), args.json)
+    from glvol.gl.context import describe_devices
+
+    info = glvol.device_info(args.backend, args.device)
+    devices = describe_devices()  # a context on each EGL device: its renderer (issue 18: one worker per GPU)
+    info["egl_devices"] = len(devices)
+    for d in devices:
+        what = d.get("error") or (f"{d.get('gl_renderer')} ({d.get('gl_vendor')})"
+                                  + (", software" if d["software"] else "")
+                                  + (f", {d['drm_file']}" if "drm_file" in d else ""))
+        info[f"egl_device_{d['index']}"] = d if args.json else what
+    _print_fields(info, args.json)
 
 
 def cmd_convert(args):
@@ -349,7 +359,7 @@ def cmd_bench(args):
         return
     from cli.batch import INTERRUPTED, cluster_spec
 
-    on_dask = args.workers is not None or args.scheduler or args.scheduler_file
+    on_dask = args.workers is not None or args.scheduler or args.scheduler_file or args.gpus_per_node is not None
     try:
         bench.run(args.name, quick=args.quick, full=args.full, json_path=args.json, backend=args.backend,
                   cluster=cluster_spec(args) if on_dask else None, quiet=args.quiet)
@@ -454,6 +464,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", nargs="?", help="a volume file or DICOM folder to describe instead")
     p.add_argument("--series", metavar="UID", help="SeriesInstanceUID, for a DICOM folder with several series")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--device", type=_number(int, lo=0), metavar="N",
+                   help="EGL device index (default GLCONTEXT_DEVICE_INDEX or 0; the egl_device_N lines list them)")
     _backend_arg(p)
     p.set_defaults(func=cmd_info)
 

@@ -15,9 +15,9 @@ from .scene import (CSGNode, Camera, Difference, Intersection, Leaf, Light, Mate
 __version__ = "0.1.0"
 
 
-def device_info(backend: str = None) -> dict:
-    """Vendor, renderer, GL version and the limits glvol relies on, for ``backend``."""
-    return shared_context(backend).info
+def device_info(backend: str = None, device: int = None) -> dict:
+    """Vendor, renderer, GL version and the limits glvol relies on, for ``backend`` (on EGL device ``device``)."""
+    return shared_context(backend, device).info
 
 
 def register(ct, xrays, carms, init_pose, options=None, **kwargs):

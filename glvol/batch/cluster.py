@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 from .. import validation
 from ..errors import GlvolError
-from .worker import LP_THREADS_ENV
+from .worker import GPUS_ENV, LP_THREADS_ENV
 
 #: Dask config of the clusters :func:`open_cluster` starts (no dashboard: it needs bokeh and a free port).
 _LOCAL_KWARGS = dict(threads_per_worker=1, processes=True, dashboard_address=":0", worker_dashboard_address=None,
@@ -72,14 +72,20 @@ class ClusterSpec:
         A Dask scheduler file (``dask scheduler --scheduler-file PATH``): use its scheduler's workers.
     backend : str, optional
         GL backend of the workers (``auto``, ``egl``, ``osmesa``; default GLVOL_BACKEND or auto).
+    gpus_per_node : int, optional
+        EGL devices per node: worker slot i renders on device i mod G (:func:`glvol.batch.worker.assign_device`);
+        default automatic (the node's hardware EGL devices when there are two or more, else EGL's default).
     """
 
     workers: int | None = None
     scheduler: str | None = None
     scheduler_file: str | None = None
     backend: str | None = None
+    gpus_per_node: int | None = None
 
     def __post_init__(self):
+        if self.gpus_per_node is not None:
+            validation.integer(self.gpus_per_node, "gpus per node", lo=1)
         if self.scheduler is not None and self.scheduler_file is not None:
             raise ClusterError("give one of --scheduler and --scheduler-file, not both")
         if self.workers is not None:
@@ -126,7 +132,7 @@ class Cluster:
                 threads = {h: local_layout(per_host[h], cores[h])["lp_threads"] for h in per_host}
                 from .plugin import GLWorkerPlugin
 
-                self.client.register_plugin(GLWorkerPlugin(threads, per_host))
+                self.client.register_plugin(GLWorkerPlugin(threads, per_host, spec.gpus_per_node))
                 self.workers = len(hosts)
                 where = spec.scheduler or spec.scheduler_file
                 self.description = (f"Dask cluster at {where}: {self.workers} workers on {len(per_host)} hosts, "
@@ -136,6 +142,8 @@ class Cluster:
                 env = {LP_THREADS_ENV: str(self.layout["lp_threads"])}
                 if spec.backend:
                     env["GLVOL_BACKEND"] = spec.backend
+                if spec.gpus_per_node is not None:
+                    env[GPUS_ENV] = str(spec.gpus_per_node)
                 self._local = LocalCluster(n_workers=self.layout["workers"], env=env, **_LOCAL_KWARGS)
                 self.client = Client(self._local)
                 self.workers = self.layout["workers"]

@@ -1,4 +1,5 @@
-"""The Dask worker plugin of glvol's batches: ``LP_NUM_THREADS`` before the worker's GL context exists."""
+"""The Dask worker plugin of glvol's batches: ``LP_NUM_THREADS`` (and ``GLVOL_GPUS_PER_NODE``) before the worker's GL
+context exists."""
 from __future__ import annotations
 
 import logging
@@ -7,7 +8,7 @@ import socket
 
 from distributed import WorkerPlugin
 
-from .worker import LP_THREADS_ENV
+from .worker import GPUS_ENV, LP_THREADS_ENV
 
 
 class GLWorkerPlugin(WorkerPlugin):
@@ -17,9 +18,10 @@ class GLWorkerPlugin(WorkerPlugin):
 
     name = "glvol-gl"
 
-    def __init__(self, threads_by_host: dict, workers_by_host: dict):
+    def __init__(self, threads_by_host: dict, workers_by_host: dict, gpus_per_node: int | None = None):
         self.threads_by_host = dict(threads_by_host)
         self.workers_by_host = dict(workers_by_host)
+        self.gpus_per_node = gpus_per_node  # --gpus-per-node: GLVOL_GPUS_PER_NODE where the worker has none
 
     def setup(self, worker):
         from .worker import context_threads
@@ -30,6 +32,8 @@ class GLWorkerPlugin(WorkerPlugin):
         else:
             threads = _rule(self.workers_by_host.get(host, 1))
         os.environ.setdefault(LP_THREADS_ENV, str(threads))
+        if self.gpus_per_node is not None:
+            os.environ.setdefault(GPUS_ENV, str(self.gpus_per_node))
         if context_threads() is not None and context_threads() != os.environ[LP_THREADS_ENV]:
             logging.getLogger("glvol.batch").warning("GL context already created with %s=%s", LP_THREADS_ENV,
                                                      context_threads())

@@ -15,6 +15,12 @@ the process's other GL work (``shared_context``) already lives.
 
 llvmpipe reads ``LP_NUM_THREADS`` when the context is created; :func:`gl_context` reports the value
 it was created with (:func:`context_threads`) so a later change is not silently ignored.
+
+GPU nodes (docs/scale.md, "GPU nodes"): a Dask worker's context is created on EGL device
+:func:`assign_device` of its slot on the node (its Dask name's number: ``LocalCluster`` names workers
+0 … W−1, ``dask worker --name N --nworkers G`` names them N-0 … N-(G−1)): with
+``GLVOL_GPUS_PER_NODE`` = G (``--gpus-per-node``), device = slot mod G; without it, the slot modulo the
+node's hardware EGL devices when there are two or more, else EGL's default device.
 """
 from __future__ import annotations
 
@@ -29,6 +35,8 @@ from concurrent.futures import ThreadPoolExecutor
 MAX_SCENES = 2
 #: Environment variable of llvmpipe's rasterizer/compute thread count (Mesa).
 LP_THREADS_ENV = "LP_NUM_THREADS"
+#: Environment variable of a worker's GPUs per node (``--gpus-per-node``; module docstring).
+GPUS_ENV = "GLVOL_GPUS_PER_NODE"
 
 _lock = threading.RLock()  # a Dask worker with several threads would otherwise share one GL context unguarded
 _resources: OrderedDict = OrderedDict()
@@ -57,15 +65,82 @@ def gl_lock() -> threading.RLock:
     return _lock
 
 
+def assign_device(slot, gpus_per_node, devices: list):
+    """The EGL device index of the worker in ``slot`` of its node (module docstring), or None for EGL's default.
+
+    Parameters
+    ----------
+    slot : int or None
+        The worker's number on its node (None: unknown, the default device).
+    gpus_per_node : int or None
+        ``--gpus-per-node``; None: automatic, from ``devices``.
+    devices : list of dict
+        :func:`glvol.gl.context.egl_devices` of this process (``index``, ``software``).
+    """
+    if slot is None:
+        return None
+    if gpus_per_node is not None:
+        return slot % gpus_per_node
+    hardware = [d["index"] for d in devices if not d.get("software")]
+    return hardware[slot % len(hardware)] if len(hardware) >= 2 else None
+
+
+def worker_slot():
+    """This Dask worker's number on its node from its name (``3`` or ``NAME-3``), or None (not a worker, or a
+    name without a number)."""
+    worker = sys.modules.get("distributed.worker")
+    if worker is None or not worker.Worker._instances:
+        return None
+    name = next(iter(worker.Worker._instances)).name
+    if isinstance(name, int):
+        return name
+    tail = str(name).rsplit("-", 1)[-1]
+    return int(tail) if tail.isdigit() else None
+
+
+def worker_device():
+    """The EGL device this process's batch context is created on (None: EGL's default; module docstring)."""
+    from .. import validation
+    from ..gl.context import egl_devices
+
+    gpus = os.environ.get(GPUS_ENV)
+    if gpus is not None:
+        try:
+            gpus = validation.integer(int(gpus), GPUS_ENV, lo=1)
+        except (ValueError, validation.ValidationError):
+            raise validation.ValidationError(f"{GPUS_ENV}={gpus!r}: expected an integer >= 1") from None
+    from ..errors import UnsupportedContextError
+
+    if sys.modules.get("distributed.worker") is None or not sys.modules["distributed.worker"].Worker._instances:
+        return None  # not a Dask worker: EGL's default device
+    slot, devices = worker_slot(), egl_devices()
+    if slot is None:
+        name = next(iter(sys.modules["distributed.worker"].Worker._instances)).name
+        if gpus is not None:
+            raise UnsupportedContextError(f"--gpus-per-node {gpus}: the worker named {name!r} has no slot number; "
+                                          "start GPU workers with dask worker --name NODE --nworkers G (NODE-0 ...)")
+        if sum(not d["software"] for d in devices) >= 2:  # reported, not silent: every such worker shares device 0
+            import logging
+
+            logging.getLogger("glvol.batch").warning(
+                "worker %r has no slot number in its name: EGL's default device, not one GPU per worker", name)
+        return None
+    if gpus is not None and gpus > len(devices):
+        raise UnsupportedContextError(f"--gpus-per-node {gpus}, but worker {slot} on {socket.gethostname()} sees "
+                                      f"{len(devices)} EGL device(s) (glvol info lists them)")
+    return assign_device(slot, gpus, devices)
+
+
 def gl_context(backend: str | None = None):
-    """This process's GL context for ``backend`` (created on the first call)."""
+    """This process's GL context for ``backend`` (created on the first call, on :func:`worker_device`)."""
     from ..gl.context import shared_context
 
     with _lock:
         key = (backend or os.environ.get("GLVOL_BACKEND") or "auto").lower()
         if key not in _context_env:
-            _context_env[key] = os.environ.get(LP_THREADS_ENV)
-        glctx = shared_context(backend)
+            device = worker_device()
+            _context_env[("device", key)], _context_env[key] = device, os.environ.get(LP_THREADS_ENV)
+        glctx = shared_context(backend, _context_env[("device", key)])
         glctx.make_current()
         return glctx
 
@@ -119,5 +194,5 @@ def worker_info(backend: str | None = None) -> dict:
     """Host, process, llvmpipe threads and GL renderer of this process (creates its context)."""
     info = run_gl(lambda: gl_context(backend).info)
     return {"host": socket.gethostname(), "pid": os.getpid(), "cores": len(os.sched_getaffinity(0)),
-            LP_THREADS_ENV: context_threads(backend), "backend": info.get("backend"),
-            "renderer": info.get("renderer")}
+            LP_THREADS_ENV: context_threads(backend), "backend": info.get("backend"), "device": info.get("device"),
+            "slot": worker_slot(), "renderer": info.get("renderer")}

@@ -78,7 +78,7 @@ def run(name: str, quick: bool = False, full: bool = False, json_path=None, back
     else:
         print_table(records, columns, title=title)
     if json_path:
-        write_json(json_path, name, records)
+        print(f"json: {write_json(json_path, name, records)}")
     if hasattr(module, "plot"):
         from pathlib import Path
 

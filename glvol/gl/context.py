@@ -2,6 +2,11 @@
 
 Choose with ``backend=`` or the ``GLVOL_BACKEND`` environment variable
 (``egl`` | ``osmesa`` | ``auto``; auto tries EGL, then OSMesa).
+
+EGL device selection (one worker per GPU on a multi-GPU node, docs/scale.md): ``device=N`` creates
+the context on the N-th device of ``eglQueryDevicesEXT`` (:func:`egl_devices` lists them; glcontext's
+``device_index``). The default is glcontext's: ``GLCONTEXT_DEVICE_INDEX`` when set, else device 0.
+OSMesa has no devices: it accepts only device 0.
 """
 from __future__ import annotations
 
@@ -32,6 +37,8 @@ class GLContext:
 
     ctx: object
     backend: str
+    #: The EGL device index it was created on (0 for OSMesa).
+    device: int = 0
     programs: ProgramCache = field(init=False)
 
     def __post_init__(self):
@@ -42,6 +49,7 @@ class GLContext:
         i = self.ctx.info
         info = {
             "backend": self.backend,
+            "device": self.device,
             "vendor": i.get("GL_VENDOR"),
             "renderer": i.get("GL_RENDERER"),
             "version": i.get("GL_VERSION"),
@@ -129,15 +137,96 @@ class GLContext:
         self.ctx.release()
 
 
-def _egl(require: int):
+#: glcontext's environment variable of the EGL device; it overrides a ``device_index`` argument.
+DEVICE_ENV = "GLCONTEXT_DEVICE_INDEX"
+# EGL_EXT_device_query / EGL_EXT_device_drm / EGL_EXT_device_query_name string names.
+_EGL_EXTENSIONS, _EGL_VENDOR, _EGL_DRM_DEVICE_FILE_EXT, _EGL_RENDERER_EXT = 0x3055, 0x3053, 0x3233, 0x335F
+
+
+def egl_devices() -> list:
+    """The EGL devices this process can see (``eglQueryDevicesEXT``), in the order ``device=`` indexes them.
+
+    Returns
+    -------
+    list of dict
+        ``index``, ``software`` (``EGL_MESA_device_software``: Mesa's llvmpipe/surfaceless device),
+        ``extensions``, and where EGL reports them ``drm_file``, ``vendor``, ``renderer``. Empty when
+        libEGL or EGL_EXT_device_enumeration is missing.
+    """
+    import ctypes
+
+    try:
+        egl = ctypes.CDLL("libEGL.so.1")
+    except OSError:
+        return []
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    query_address = egl.eglGetProcAddress(b"eglQueryDevicesEXT")
+    string_address = egl.eglGetProcAddress(b"eglQueryDeviceStringEXT")
+    if not query_address:
+        return []
+    query = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_void_p),
+                             ctypes.POINTER(ctypes.c_int))(query_address)
+    count = ctypes.c_int(0)
+    if not query(0, None, ctypes.byref(count)) or count.value <= 0:
+        return []
+    handles = (ctypes.c_void_p * count.value)()
+    if not query(count.value, handles, ctypes.byref(count)):
+        return []
+    string = (ctypes.CFUNCTYPE(ctypes.c_char_p, ctypes.c_void_p, ctypes.c_int)(string_address)
+              if string_address else None)
+    devices = []
+    for index in range(count.value):
+        device = {"index": index}
+        for key, name in (("extensions", _EGL_EXTENSIONS), ("drm_file", _EGL_DRM_DEVICE_FILE_EXT),
+                          ("vendor", _EGL_VENDOR), ("renderer", _EGL_RENDERER_EXT)):
+            value = string(handles[index], name) if string is not None else None
+            if value:
+                device[key] = value.decode(errors="replace")
+        device["software"] = "EGL_MESA_device_software" in device.get("extensions", "").split()
+        devices.append(device)
+    return devices
+
+
+def _requested_device(device) -> int:
+    """The EGL device index of ``device`` (None: glcontext's default), checked against ``GLCONTEXT_DEVICE_INDEX``."""
+    from .. import validation
+
+    env = os.environ.get(DEVICE_ENV)
+    try:
+        env_device = None if env in (None, "") else int(env)
+    except ValueError:
+        raise UnsupportedContextError(f"{DEVICE_ENV}={env!r} is not a device index (an integer >= 0)") from None
+    if device is None:
+        return 0 if env_device is None else env_device
+    try:
+        device = validation.integer(device, "GL device", lo=0)
+    except validation.ValidationError as exc:
+        raise UnsupportedContextError(str(exc)) from None
+    if env_device is not None and env_device != device:  # glcontext would silently use the variable's device
+        raise UnsupportedContextError(f"GL device {device} requested but {DEVICE_ENV}={env} selects device "
+                                      f"{env_device}; unset {DEVICE_ENV} or ask for device {env_device}")
+    return device
+
+
+def _egl(require: int, device: int = 0):
     import moderngl
 
-    return moderngl.create_standalone_context(require=require, backend="egl")
+    try:
+        return moderngl.create_standalone_context(require=require, backend="egl", device_index=device)
+    except Exception as exc:
+        if "requested device index" in str(exc):  # glcontext: "requested device index 3, but found 1 devices"
+            found = len(egl_devices())
+            raise UnsupportedContextError(f"EGL device {device} does not exist: this process sees {found} EGL "
+                                          f"device(s), 0 to {found - 1} (glvol info lists them)") from None
+        raise
 
 
-def _osmesa(require: int):
+def _osmesa(require: int, device: int = 0):
     from .osmesa import create_osmesa_context
 
+    if device != 0:
+        raise UnsupportedContextError(f"OSMesa has one (software) device; device {device} does not exist")
     return create_osmesa_context(require=require)
 
 
@@ -145,16 +234,18 @@ _FACTORIES = {"egl": _egl, "osmesa": _osmesa}
 _shared: dict = {}
 
 
-def create_context(backend: str | None = None, require: int = REQUIRED_GL) -> GLContext:
-    """Make a new headless context (see module docstring for the backend choice)."""
+def create_context(backend: str | None = None, require: int = REQUIRED_GL, device: int | None = None) -> GLContext:
+    """Make a new headless context (see module docstring for the backend and ``device`` choice)."""
     backend = (backend or os.environ.get("GLVOL_BACKEND") or "auto").lower()
     if backend not in BACKENDS:
         raise UnsupportedContextError(f"unknown GL backend {backend!r}; choose one of {BACKENDS} (--backend or GLVOL_BACKEND)")
+    explicit_device = device is not None
+    device = _requested_device(device)
     order = ("egl", "osmesa") if backend == "auto" else (backend,)
     failures = []
     for name in order:
         try:
-            ctx = _FACTORIES[name](require)
+            ctx = _FACTORIES[name](require, device)
         except UnsupportedContextError as exc:
             failures.append(f"{name}: {exc}")
             continue
@@ -165,7 +256,11 @@ def create_context(backend: str | None = None, require: int = REQUIRED_GL) -> GL
             failures.append(f"{name}: got OpenGL {ctx.version_code}, need {require} (compute shaders, SSBOs)")
             ctx.release()
             continue
-        return GLContext(ctx, name)
+        return GLContext(ctx, name, device)
+    missing = [f.split(": ", 1)[1] for f in failures if "does not exist" in f]
+    if missing:  # not a missing driver: the device index is wrong
+        where = "" if explicit_device else f" (from {DEVICE_ENV}={os.environ.get(DEVICE_ENV)})"
+        raise UnsupportedContextError(missing[0] + where)
     raise UnsupportedContextError(
         f"no OpenGL {require // 100}.{require % 100 // 10} core context could be created. "
         + "; ".join(failures)
@@ -174,9 +269,41 @@ def create_context(backend: str | None = None, require: int = REQUIRED_GL) -> GL
     )
 
 
-def shared_context(backend: str | None = None) -> GLContext:
-    """One context per backend for the whole process (the API's default)."""
+def shared_context(backend: str | None = None, device: int | None = None) -> GLContext:
+    """One context per backend (and EGL device) for the whole process (the API's default)."""
     key = (backend or os.environ.get("GLVOL_BACKEND") or "auto").lower()
-    if key not in _shared:
-        _shared[key] = create_context(key)
-    return _shared[key]
+    if device is None:
+        if key not in _shared:
+            _shared[key] = create_context(key)
+        return _shared[key]
+    if key in _shared and _shared[key].device == device:  # the default context is on this device
+        return _shared[key]
+    if (key, device) not in _shared:
+        _shared[(key, device)] = create_context(key, device=device)
+    return _shared[(key, device)]
+
+
+def describe_devices() -> list:
+    """:func:`egl_devices`, each with the GL vendor and renderer of a context created on it (``error`` where
+    none could be; the context is released again). For ``glvol info``."""
+    devices = egl_devices()
+    existing = {c.device: c for c in _shared.values() if c.backend == "egl"}
+    created = False
+    for device in devices:
+        glctx = existing.get(device["index"])  # this process's own context on that device: no second one
+        if glctx is None:
+            try:
+                glctx = create_context("egl", device=device["index"])
+            except UnsupportedContextError as exc:
+                device["error"] = str(exc)
+                continue
+            created = True
+        try:
+            info = glctx.ctx.info
+            device["gl_vendor"], device["gl_renderer"] = info.get("GL_VENDOR"), info.get("GL_RENDERER")
+        finally:
+            if glctx is not existing.get(device["index"]):
+                glctx.release()
+    if created and _shared:  # a new context was current last: give the thread back a shared one
+        next(iter(_shared.values())).make_current()
+    return devices
