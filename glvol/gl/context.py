@@ -58,6 +58,7 @@ class GLContext:
             "max_texture_size": i.get("GL_MAX_TEXTURE_SIZE"),
             "max_ssbo_size": i.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE"),
             "max_ssbo_bindings": i.get("GL_MAX_SHADER_STORAGE_BUFFER_BINDINGS"),
+            "max_compute_ssbo_blocks": i.get("GL_MAX_COMPUTE_SHADER_STORAGE_BLOCKS"),
             "max_compute_work_group_invocations": i.get("GL_MAX_COMPUTE_WORK_GROUP_INVOCATIONS"),
             "max_compute_work_group_size": i.get("GL_MAX_COMPUTE_WORK_GROUP_SIZE"),
             "max_compute_work_group_count": i.get("GL_MAX_COMPUTE_WORK_GROUP_COUNT"),

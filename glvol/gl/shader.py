@@ -15,6 +15,13 @@ Compile errors are mapped back to ``glsl/<file>:<line>`` through the ``#line`` m
 :mod:`glvol.gl.preprocess` (which also holds the directive reader and the conditional
 compilation that glvol.ad and the tests apply to assembled sources).
 Programs are cached per context by the SHA-256 of their final sources.
+
+Before a program is built, the storage-buffer blocks its stages really declare (in code the
+preprocessor keeps, :func:`storage_blocks`) are checked against the context's
+GL_MAX_SHADER_STORAGE_BUFFER_BINDINGS and GL_MAX_<STAGE>_SHADER_STORAGE_BLOCKS (OpenGL 4.3
+guarantees 8 of each in compute): a device with fewer is refused with one line naming the
+file, the block, the binding and the limit (:class:`~glvol.errors.DeviceLimitError`), not
+with the driver's link log.
 """
 from __future__ import annotations
 
@@ -24,9 +31,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 
-from ..errors import ShaderError
+from ..errors import DeviceLimitError, ShaderError
 from . import layout
-from .preprocess import line_directive, line_origin, parse_directive
+from .preprocess import LINE_STRIDE, Conditionals, evaluate, line_directive, line_origin, parse_directive
 
 GLSL_ROOT = Path(__file__).resolve().parents[2] / "glsl"
 MAX_INCLUDE_DEPTH = 16
@@ -157,6 +164,138 @@ def map_error_log(log: str, sources) -> str:
     return "\n".join(out)
 
 
+# ----------------------------------------------------------------------------- storage-block limits
+
+_BLOCK_COMMENT = re.compile(r"/\*.*?\*/", re.S)
+_BUFFER_BLOCK = re.compile(r"\bbuffer\s+([A-Za-z_]\w*)\s*\{")
+_LAYOUT = re.compile(r"\blayout\s*\(((?:[^()]|\([^()]*\))*)\)")
+_BINDING = re.compile(r"^\s*binding\s*=\s*(.+?)\s*$", re.S)
+_BLOCK_ARRAY = re.compile(r"\s*[A-Za-z_]\w*\s*\[([^\]]+)\]")
+#: Stage of a program -> the GL limit on its storage blocks (OpenGL 4.3 table 23.64).
+STAGE_BLOCK_LIMITS = {"compute": "GL_MAX_COMPUTE_SHADER_STORAGE_BLOCKS",
+                      "vertex": "GL_MAX_VERTEX_SHADER_STORAGE_BLOCKS",
+                      "fragment": "GL_MAX_FRAGMENT_SHADER_STORAGE_BLOCKS"}
+BINDING_LIMIT = "GL_MAX_SHADER_STORAGE_BUFFER_BINDINGS"
+COMBINED_BLOCK_LIMIT = "GL_MAX_COMBINED_SHADER_STORAGE_BLOCKS"
+
+
+@dataclass(frozen=True)
+class StorageBlock:
+    """One ``buffer`` block a source declares in compiled code."""
+
+    name: str
+    binding: int | None  # None: the binding expression did not resolve (the compiler reports it)
+    expression: str  # the binding as written ("0" where the block has no binding qualifier)
+    count: int  # bindings (and blocks) it takes: its array size, else 1
+    where: str  # glsl/<file>:<line>
+
+
+def _kept_code(source: Source):
+    """The code the preprocessor keeps of ``source``: (text, line origins, macros).
+
+    Disabled ``#if`` blocks and directives become empty lines and ``//`` comments are removed,
+    so that line k of the text comes from ``origins[k]``, a (file id, line) pair.
+    """
+    conditionals, kept, origins = Conditionals(), [], []
+    file_id, number = 0, 0
+    for line in source.text.splitlines():
+        number += 1
+        origins.append((file_id, number))
+        directive = parse_directive(line) if "#" in line else None  # (a directive starts with '#')
+        if directive is not None:
+            try:
+                handled = conditionals.apply(directive)
+            except ShaderError as exc:
+                where = "%s:%d" % line_origin(file_id * LINE_STRIDE + number, source.files)
+                raise ShaderError(f"{where}: {exc}") from None
+            # #line N [id] (line_directive), read in disabled blocks too: an include inside a disabled
+            # #if returns to its file there
+            words = directive.argument.split()
+            if not handled and directive.name == "line" and words[:1] and words[0].isdigit():
+                encoded, number = divmod(int(words[0]), LINE_STRIDE)
+                file_id = encoded or (int(words[1]) if words[1:2] and words[1].isdigit() else file_id)
+                number -= 1
+            kept.append("")
+            continue
+        kept.append(line.split("//", 1)[0] if conditionals.active else "")  # GLSL has no string literals
+    try:
+        conditionals.close()
+    except ShaderError as exc:
+        raise ShaderError(f"glsl/{source.files[0] if source.files else '<source>'}: {exc}") from None
+    text = _BLOCK_COMMENT.sub(lambda m: re.sub(r"[^\n]", " ", m.group()), "\n".join(kept))
+    return text, origins, conditionals.macros
+
+
+def storage_blocks(source: Source) -> list:
+    """The storage-buffer blocks ``source`` declares outside disabled ``#if`` blocks, with their bindings.
+
+    A binding is an integer constant expression over the source's defines (the layout
+    constants of :mod:`glvol.gl.layout` where the source does not define them) or a literal.
+    """
+    text, origins, macros = _kept_code(source)
+    macros = {**{k: str(v) for k, v in layout.ALL.items() if isinstance(v, int)}, **macros}
+    blocks = []
+    for m in _BUFFER_BLOCK.finditer(text):
+        start = max(text.rfind(";", 0, m.start()), text.rfind("}", 0, m.start())) + 1
+        expression = "0"  # GLSL 4.30 section 4.4.5: a block without a binding qualifier is bound to 0
+        for qualifiers in _LAYOUT.findall(text[start:m.start()]):
+            for qualifier in qualifiers.split(","):
+                binding = _BINDING.match(qualifier)
+                expression = " ".join(binding.group(1).split()) if binding else expression
+        end = text.find("}", m.end())
+        array = _BLOCK_ARRAY.match(text, end + 1) if end >= 0 else None
+        try:
+            value = evaluate(expression, macros)
+            count = evaluate(array.group(1), macros) if array else 1
+        except ShaderError:  # not a constant glvol can read: the driver's compile error names it
+            value, count = None, 1
+        file_id, line = origins[text.count("\n", 0, m.start())]
+        where = "%s:%d" % line_origin(file_id * LINE_STRIDE + line, source.files)
+        blocks.append(StorageBlock(m.group(1), value, expression, count, where))
+    return blocks
+
+
+def check_storage_limits(info, stages) -> None:
+    """Refuse a program whose storage blocks exceed the device's limits, in one line.
+
+    Parameters
+    ----------
+    info : mapping
+        moderngl's ``ctx.info`` (a limit it lacks is not checked).
+    stages : sequence of (stage, Source)
+        ``stage`` is a key of :data:`STAGE_BLOCK_LIMITS`.
+
+    Raises
+    ------
+    DeviceLimitError
+        A binding at or above GL_MAX_SHADER_STORAGE_BUFFER_BINDINGS, more blocks in a stage than
+        its GL_MAX_<STAGE>_SHADER_STORAGE_BLOCKS, or in all stages than
+        GL_MAX_COMBINED_SHADER_STORAGE_BLOCKS. Blocks are counted as declared: a driver may
+        drop a block the code never reads, so this is the worst case of what it counts.
+    """
+    bindings, combined, total = info.get(BINDING_LIMIT), info.get(COMBINED_BLOCK_LIMIT), 0
+    for stage, source in stages:
+        blocks = storage_blocks(source)
+        for block in blocks:
+            if bindings is not None and block.binding is not None and block.binding + block.count > bindings:
+                used = block.binding if block.count == 1 else f"{block.binding}..{block.binding + block.count - 1}"
+                named = "" if block.expression == str(block.binding) else f" ({block.expression})"
+                raise DeviceLimitError(
+                    f"{block.where}: storage block {block.name} uses binding {used}{named}, but this device has "
+                    f"{BINDING_LIMIT} = {bindings} (bindings 0 to {int(bindings) - 1})")
+        count, limit = sum(b.count for b in blocks), info.get(STAGE_BLOCK_LIMITS[stage])
+        if limit is not None and count > limit:
+            raise DeviceLimitError(
+                f"{f'glsl/{source.files[0]}' if source.files else '<source>'}: the {stage} shader "
+                f"declares {count} storage blocks ({', '.join(b.name for b in blocks)}), but this device has "
+                f"{STAGE_BLOCK_LIMITS[stage]} = {limit}")
+        total += count
+    if combined is not None and total > combined:
+        names = ", ".join(f"glsl/{s.files[0]}" if s.files else "<source>" for _, s in stages)
+        raise DeviceLimitError(f"{names}: the program declares {total} storage blocks in all stages, but this "
+                               f"device has {COMBINED_BLOCK_LIMIT} = {combined}")
+
+
 def _stamps(root: Path, files: tuple) -> tuple:
     return tuple((root / f).stat().st_mtime_ns for f in files)
 
@@ -190,21 +329,23 @@ class ProgramCache:
 
     def compute(self, entry: str, defines=None):
         src = self._assemble(entry, defines)
-        return self._get((src,), lambda: self.ctx.compute_shader(src.text)), src
+        return self._get((src,), lambda: self.ctx.compute_shader(src.text), ("compute",)), src
 
     def compute_source(self, text: str, name: str = "<generated>"):
         """A compute program from a complete source text that is not assembled from ``glsl/``
         (generated code, e.g. glvol.ad's adjoints), cached by the same hash as the others."""
         src = Source(text, (name,))
-        return self._get((src,), lambda: self.ctx.compute_shader(text)), src
+        return self._get((src,), lambda: self.ctx.compute_shader(text), ("compute",)), src
 
     def graphics(self, vertex: str, fragment: str, defines_vertex=None, defines_fragment=None):
         vs, fs = self._assemble(vertex, defines_vertex), self._assemble(fragment, defines_fragment)
-        return self._get((vs, fs), lambda: self.ctx.program(vertex_shader=vs.text, fragment_shader=fs.text)), (vs, fs)
+        build = lambda: self.ctx.program(vertex_shader=vs.text, fragment_shader=fs.text)  # noqa: E731
+        return self._get((vs, fs), build, ("vertex", "fragment")), (vs, fs)
 
-    def _get(self, sources, build):
+    def _get(self, sources, build, stages):
         k = self.key(*sources)
         if k not in self._programs:
+            check_storage_limits(self.ctx.info, tuple(zip(stages, sources)))  # once per compile
             try:
                 self._programs[k] = build()
             except Exception as exc:  # moderngl raises its own Error type with the driver log
