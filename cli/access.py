@@ -105,7 +105,8 @@ def add_parser(sub, number, backend_arg) -> None:
     breathing.add_argument("--falloff", type=number(float, lo=0.0, lo_open=True), default=None, metavar="MM",
                            help="with --phases: Gaussian falloff of the motion around the target (default 80)")
     q.add_argument("--workers", type=number(int, lo=0), metavar="N", help="brute method: the output voxels in chunks "
-                   "as tasks on N local Dask worker processes (0: the tasks in this process; docs/scale.md)")
+                   "as tasks on N local Dask worker processes (with --phases: each phase one task) (0: the tasks "
+                   "in this process; docs/scale.md)")
     backend_arg(q)
     q.set_defaults(func=cmd_path_safety)
     _add_view_parsers(actions, number, backend_arg)
@@ -248,7 +249,8 @@ def cmd_path_safety(args):
             def compute(c, k):
                 return gpu.path_safety(c, k, **run)
         if args.phases > 1:
-            results, breathing = _breathing_path_safety(args, target, blockers, options, kinds, compute, seconds)
+            results, breathing = _breathing_path_safety(args, target, blockers, options, kinds, compute, seconds,
+                                                        stats)
             for entry, phase_report in zip(breathing["per_phase"], reports):
                 entry["fast_exact_share"] = phase_report.exact_share
         else:
@@ -271,8 +273,9 @@ def cmd_path_safety(args):
     return 0
 
 
-def _breathing_path_safety(args, target, blockers, options: dict, kinds, compute, seconds: dict) -> tuple:
-    """Path safety over ``args.phases`` breathing phases (thesis 6.5.1), combined: safe only if safe in every phase."""
+def _breathing_path_safety(args, target, blockers, options: dict, kinds, compute, seconds: dict, stats=None) -> tuple:
+    """Path safety over ``args.phases`` breathing phases (thesis 6.5.1), combined: safe only if safe in every phase.
+    With ``--workers``: each phase one task on one cluster (glvol.batch.respiration_tasks)."""
     import numpy as np
 
     from glvol.access import classes, respiration
@@ -284,8 +287,19 @@ def _breathing_path_safety(args, target, blockers, options: dict, kinds, compute
         motion["falloff_mm"] = args.falloff
     breathing = respiration.Breathing(target.centroid_world, phases=args.phases, **motion)
     start = time.perf_counter()
-    combined, per_phase = respiration.path_safety_breathing(target, blockers, breathing, kinds, compute=compute,
-                                                            **options)
+    if args.workers is not None:
+        from glvol.batch.cluster import ClusterSpec, note, open_cluster
+        from glvol.batch.respiration_tasks import path_safety_breathing_tasks
+
+        mode = {None: "auto", True: "bar", False: "quiet"}[args.progress]
+        with open_cluster(ClusterSpec(workers=args.workers, backend=args.backend)) as cluster:
+            note(f"path safety, {breathing.phases} phases as tasks: {cluster.description}", quiet=mode == "quiet")
+            combined, per_phase = path_safety_breathing_tasks(
+                target, blockers, breathing, kinds, cluster=cluster, backend=args.backend, progress=mode, stats=stats,
+                chunk_seconds=args.chunk_seconds, **options)
+    else:
+        combined, per_phase = respiration.path_safety_breathing(target, blockers, breathing, kinds, compute=compute,
+                                                                **options)
     seconds["phases"] = time.perf_counter() - start
     phases = []
     for k, result in enumerate(per_phase):

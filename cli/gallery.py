@@ -30,6 +30,9 @@ def add_parser(sub, number, backend_arg) -> None:
     p.add_argument("--no-progress", action="store_true", help="build: no progress bar")
     p.add_argument("--host", default="127.0.0.1", help="serve: interface (default 127.0.0.1, loopback only)")
     p.add_argument("--port", type=number(int, lo=0, hi=65535), default=8000, help="serve: port (default 8000; 0: any free)")
+    from cli.batch import add_cluster_args
+
+    add_cluster_args(p, number, "none: the thumbnails one after the other in this process")  # build only
     backend_arg(p)
     p.set_defaults(func=cmd_gallery)
 
@@ -42,14 +45,30 @@ def cmd_gallery(args):
             raise GlvolError("gallery serve: give one gallery folder: glvol gallery serve DIR")
         if args.output:
             raise GlvolError("gallery serve: -o is for building; serve reads DIR")
+        if args.workers is not None or args.scheduler or args.scheduler_file:
+            raise GlvolError("gallery serve: --workers/--scheduler/--scheduler-file are for building; serve renders "
+                             "in this process")
         return _serve(args)
     if not args.output:
         raise GlvolError("gallery: give the output folder: glvol gallery DATA... -o DIR")
     from glvol.gallery import build_gallery
 
     log = lambda line: print(f"glvol: {line}", file=sys.stderr)  # noqa: E731
-    g = build_gallery(args.data, args.output, size=args.size, step_factor=args.step_factor, max_pairs=args.max_pairs,
-                      opacity=args.opacity, backend=args.backend, progress=not args.no_progress, log=log)
+    kwargs = dict(size=args.size, step_factor=args.step_factor, max_pairs=args.max_pairs, opacity=args.opacity,
+                  backend=args.backend, progress=not (args.no_progress or args.quiet), log=log)
+    if args.workers is None and not (args.scheduler or args.scheduler_file):
+        g = build_gallery(args.data, args.output, **kwargs)
+    else:  # the thumbnails as Dask tasks (glvol.batch.gallery_tasks, docs/scale.md)
+        from cli.batch import INTERRUPTED, cluster_spec
+        from glvol.batch.cluster import note, open_cluster
+
+        try:
+            with open_cluster(cluster_spec(args)) as cluster:
+                note(f"gallery: {cluster.description}", args.quiet)
+                g = build_gallery(args.data, args.output, cluster=cluster, **kwargs)
+        except KeyboardInterrupt:  # the gallery is written all or nothing: nothing was
+            print("glvol: interrupted; nothing written", file=sys.stderr)
+            return INTERRUPTED
     for m in g.messages:
         print(f"glvol: gallery: {m}", file=sys.stderr)
     t = g.timings

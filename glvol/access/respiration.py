@@ -167,18 +167,28 @@ def warp_target(target: Target, breathing: Breathing, phase: int) -> Target:
 def phase_cases(target: Target, blockers, breathing: Breathing, **prepare_options) -> list:
     """One :class:`AccessCase` per phase (phase 0 first), each on the reference case's output grid moved with
     the target's centroid (:func:`moved_grid`)."""
+    reference, plan = phase_plan(target, blockers, breathing, **prepare_options)
+    return [reference] + [phase_case(target, blockers, breathing, k, plan) for k in range(1, breathing.phases)]
+
+
+def phase_plan(target: Target, blockers, breathing: Breathing, **prepare_options) -> tuple:
+    """The reference case (phase 0) and what :func:`phase_case` needs of it for the other phases (a dict: the
+    reference grid, the world box the warped blockers are cropped to, the prepare options)."""
     reference = prepare(target, blockers, **prepare_options)
     grid = reference.grid
     options = {k: v for k, v in prepare_options.items() if k not in ("roi_radius_mm", "spacing_mm", "grid")}
     options.setdefault("step_mm", reference.step_mm)
     reach = grid.radius_mm + target.radius_mm() + breathing.amplitude_mm + reference.blocking.margin_mm + 2.0 * float(
         np.max(reference.blocking.spacing))
-    box = (grid.centre_world - reach, grid.centre_world + reach)
-    cases = [reference]
-    for k in range(1, breathing.phases):
-        moved = [warp_blocker(b, breathing, k, box) for b in blockers]
-        cases.append(prepare(warp_target(target, breathing, k), moved, grid=moved_grid(grid, breathing, k), **options))
-    return cases
+    return reference, {"grid": grid, "box": (grid.centre_world - reach, grid.centre_world + reach), "options": options}
+
+
+def phase_case(target: Target, blockers, breathing: Breathing, phase: int, plan: dict):
+    """The :class:`AccessCase` of phase k >= 1 from :func:`phase_plan`'s plan (a pure function: a batch task
+    prepares its phase with it, glvol.batch.respiration_tasks)."""
+    moved = [warp_blocker(b, breathing, phase, plan["box"]) for b in blockers]
+    return prepare(warp_target(target, breathing, phase), moved, grid=moved_grid(plan["grid"], breathing, phase),
+                   **plan["options"])
 
 
 def moved_grid(grid: OutputGrid, breathing: Breathing, phase: int) -> OutputGrid:

@@ -7,6 +7,9 @@
 * :mod:`~glvol.batch.store` — :func:`task_key`, the hash a result is stored under (reruns skip it).
 * :mod:`~glvol.batch.progress` — :class:`Progress`: a bar on a terminal, lines elsewhere, or quiet.
 * :mod:`~glvol.batch.drr_dataset` — ``glvol drr dataset``: :func:`write_dataset`, :func:`read_dataset`.
+* :mod:`~glvol.batch.access_tasks`, :mod:`~glvol.batch.respiration_tasks` — path-safety chunks and breathing
+  phases as tasks (``glvol access path-safety --workers N``).
+* :mod:`~glvol.batch.gallery_tasks` — TF gallery thumbnails as tasks (``glvol gallery ... --workers N``).
 
 Importing this package imports neither Dask nor OpenGL (reading a dataset needs only numpy).
 """

@@ -195,7 +195,8 @@ def path_safety_tasks(case, kinds=None, *, cluster=None, chunks: int = None, ski
 def cluster_compute(workers: int, method: str, run: dict, backend: str = None):
     """``glvol access path-safety --workers N``: a ``compute(case, kinds)`` that runs the brute force's output
     chunks on N local Dask workers (0: as tasks in this process), with ``run``'s ``chunk_seconds``,
-    ``progress`` (None/True/False) and ``stats``. A cluster is started for each call (once per breathing phase)."""
+    ``progress`` (None/True/False) and ``stats``. A cluster is started for each call (with ``--phases`` the
+    command runs each phase as one task instead: glvol.batch.respiration_tasks)."""
     from .cluster import ClusterSpec, note, open_cluster
 
     if method != "brute":

@@ -165,7 +165,8 @@ def plan_gallery(sources, max_pairs: int = MAX_PAIRS, opacity: float = 0.5, log=
 
 
 def build_gallery(data, out_dir, size: int = 128, step_factor: float = 1.0, max_pairs: int = MAX_PAIRS,
-                  opacity: float = 0.5, backend: str = None, progress: bool = True, log=None) -> Gallery:
+                  opacity: float = 0.5, backend: str = None, progress: bool = True, log=None,
+                  cluster=None) -> Gallery:
     """Analyse ``data`` (dataset names or volume files), render the thumbnails and write the gallery to ``out_dir``.
 
     Parameters
@@ -186,6 +187,9 @@ def build_gallery(data, out_dir, size: int = 128, step_factor: float = 1.0, max_
         A tqdm progress bar on stderr while rendering.
     log : callable(str), optional
         Receives one line per analysed volume and dropped combination (default: nothing).
+    cluster : glvol.batch.cluster.Cluster, optional
+        Render the thumbnails as batch tasks there (:mod:`glvol.batch.gallery_tasks`; the same files);
+        default: in this process, one after the other.
     """
     if isinstance(data, (str, bytes)) or not data:
         raise ValidationError("gallery: give one or more volumes (dataset names or files)")
@@ -209,10 +213,16 @@ def build_gallery(data, out_dir, size: int = 128, step_factor: float = 1.0, max_
     tables = {s.name: s.table for s in sources}
     tables.update({name: {"path": str((out / "volumes" / f"{name}.nii.gz").resolve())} for name in derived})
     images, render_log = {}, []
-    for e in _progress(entries, progress):
-        image, lines = render_layers(e.layers, volumes, camera, step_factor, backend=backend)
-        images[e.id] = image
-        render_log += [f"{e.id}: {line}" for line in lines]
+    if cluster is not None:  # thumbnails as Dask tasks (docs/scale.md)
+        from ..batch.gallery_tasks import render_thumbnails
+
+        images, render_log = render_thumbnails(entries, volumes, camera, step_factor, cluster=cluster,
+                                               backend=backend, progress="auto" if progress else "quiet")
+    else:
+        for e in _progress(entries, progress):
+            image, lines = render_layers(e.layers, volumes, camera, step_factor, backend=backend)
+            images[e.id] = image
+            render_log += [f"{e.id}: {line}" for line in lines]
     t_rendered = time.perf_counter()
 
     data_json = {
