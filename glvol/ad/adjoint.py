@@ -147,9 +147,10 @@ def _all_identifiers(kernel: S.Kernel) -> set:
     return names
 
 
-def build(kernel: S.Kernel, options: ADOptions) -> AdjointKernel:
-    """Emit the adjoint of ``kernel``."""
-    diff = tuple(options.differentiate) if options.differentiate is not None else kernel.differentiate
+def marked_uniforms(kernel: S.Kernel, differentiate=None) -> tuple:
+    """The uniforms to differentiate (``differentiate``, else the kernel's ``// ad: differentiate``
+    marks), checked with the kernel's outputs: the rules the adjoint and the tangent emitters share."""
+    diff = tuple(differentiate) if differentiate is not None else kernel.differentiate
     if not diff:
         raise ADError(f"{kernel.name}: nothing to differentiate; mark uniforms with '// ad: differentiate NAME, ...'")
     if not kernel.outputs:
@@ -162,10 +163,21 @@ def build(kernel: S.Kernel, options: ADOptions) -> AdjointKernel:
         if u.type not in FLOAT_SHAPES:
             raise kernel.error(line, f"'{n}' is a {u.type}; only float, vec2/3/4 and mat2/3/4 uniforms are "
                                      "differentiable")
-    arrays = {m[1]: b for b in kernel.buffers for m in b.members}
+    arrays = output_buffers(kernel)
     for n in kernel.outputs:
         if n not in arrays:
             raise kernel.error(kernel.pragma_lines.get(n, 1), f"output '{n}' is not a member of a buffer block")
+    return diff
+
+
+def output_buffers(kernel: S.Kernel) -> dict:
+    """Buffer-block member name -> its block."""
+    return {m[1]: b for b in kernel.buffers for m in b.members}
+
+
+def build(kernel: S.Kernel, options: ADOptions) -> AdjointKernel:
+    """Emit the adjoint of ``kernel``."""
+    diff = marked_uniforms(kernel, options.differentiate)
     for name in kernel.uniforms:
         if name.startswith(("ad_", "d_")):
             u = kernel.uniforms[name]

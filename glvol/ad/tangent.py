@@ -33,12 +33,13 @@ import sympy as sp
 
 from ..errors import ADError
 from . import syntax as S
-from .adjoint import _check_calls, _read_glsl, _reads_diff, _all_identifiers, ADOptions
+from .adjoint import (ADOptions, _all_identifiers, _check_calls, _read_glsl, _reads_diff, marked_uniforms,
+                      output_buffers)
 from .emit import _clean
 from .ir import IRAccum, IRAssign, IRBack, IRCall, IRDeclare, IRFor, IRGuard, IRIf, IROutput
 from .lower import Lowerer
 from .printer import glsl
-from .types import FLOAT_SHAPES, comp_suffix, is_float, ncomp
+from .types import comp_suffix, is_float, ncomp
 
 #: How ``texture()`` gives value and gradient in the tangent kernel (glsl/ad/value_gradient.glsl).
 VALUE_GRADIENTS = ("trilinear", "gather", "precomputed", "central")
@@ -358,23 +359,8 @@ def build_tangent(kernel: S.Kernel, options: TangentOptions):
     """Emit the tangent kernel of ``kernel`` (a :class:`TangentKernel`)."""
     from .adjoint import Param
 
-    diff = tuple(options.differentiate) if options.differentiate is not None else kernel.differentiate
-    if not diff:
-        raise ADError(f"{kernel.name}: nothing to differentiate; mark uniforms with '// ad: differentiate NAME, ...'")
-    if not kernel.outputs:
-        raise ADError(f"{kernel.name}: no outputs; name the output array with '// ad: output ARRAY'")
-    for n in diff:
-        u = kernel.uniforms.get(n)
-        line = kernel.pragma_lines.get(n, 1)
-        if u is None:
-            raise kernel.error(line, f"'{n}' is marked differentiable but is not a uniform of the kernel")
-        if u.type not in FLOAT_SHAPES:
-            raise kernel.error(line, f"'{n}' is a {u.type}; only float, vec2/3/4 and mat2/3/4 uniforms are "
-                                     "differentiable")
-    arrays = {m[1]: b for b in kernel.buffers for m in b.members}
-    for n in kernel.outputs:
-        if n not in arrays:
-            raise kernel.error(kernel.pragma_lines.get(n, 1), f"output '{n}' is not a member of a buffer block")
+    diff = marked_uniforms(kernel, options.differentiate)
+    arrays = output_buffers(kernel)
     _check_calls(kernel)
     reads_diff = _reads_diff(kernel, diff)
     taken = _all_identifiers(kernel)
