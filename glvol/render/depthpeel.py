@@ -91,6 +91,57 @@ def peel_ray_bytes(num_leaves: int) -> int:
     return layout.peel_ray_record(num_leaves).itemsize
 
 
+def grown_capacity(largest: int) -> int:
+    """A power of two at least ``largest``: few distinct capacity programs get compiled."""
+    return 1 << math.ceil(math.log2(largest))
+
+
+def peel_layers(renderer, camera: Camera, buffers, max_passes: int, t0: float) -> tuple:
+    """The peeling loop of both depth-peeling renderers: ``renderer``'s count pass, then its peel pass
+    and layer kernel per pass until no fragment is left to peel or ``max_passes`` ran.
+
+    Returns ``(fragments, passes, t_count, t_peel, t_layers)`` in seconds, ``t_count`` since ``t0``
+    (the frame's start: buffer set-up included)."""
+    ctx, gpu, options = renderer.glctx.ctx, renderer.gpu, renderer.options
+    lights = ctx.buffer(light_records(gpu.scene, camera))
+    if gpu.bvh is not None:
+        gpu.bvh.reset_stats()
+    fragments = renderer.count_pass.run(gpu, camera, buffers)
+    t_count = time.perf_counter() - t0
+    t_peel = t_layers = 0.0
+    passes, left = 0, fragments
+    try:
+        while left > 0 and passes < max_passes:
+            t1 = time.perf_counter()
+            left = renderer.peel_pass.run(gpu, camera, buffers)
+            passes += 1
+            t2 = time.perf_counter()
+            renderer.layer_pass.run(gpu, camera, options, buffers, lights, first=passes == 1, last=passes == max_passes)
+            ctx.finish()
+            t_peel += t2 - t1
+            t_layers += time.perf_counter() - t2
+    finally:
+        lights.release()
+    return fragments, passes, t_count, t_peel, t_layers
+
+
+def peel_result(renderer, camera: Camera, buffers, image, stats: dict, timings: dict, cap_message: str) -> RenderResult:
+    """The frame's RenderResult from both depth-peeling renderers: ``stats`` completed with what they
+    share, the layer cap (``cap_message``, when pixels were capped) and lost secondary-ray hits reported."""
+    gpu, options = renderer.gpu, renderer.options
+    capped = stats["capped_pixels"]
+    stats.update({"layer_cap_reached": capped > 0, "max_layers": int(options.max_layers),
+                  "triangles": gpu.triangle_count, "peel_state_bytes": buffers.nbytes,
+                  **{f"{k}_bytes": v for k, v in gpu.memory_bytes().items()}})
+    timings["scene_build"] = gpu.build_seconds * 1e3
+    truncation = cap_message if capped else None
+    # Secondary rays that lost hits, counted per layer invocation (a pixel may count once per layer).
+    cut, secondary = secondary_ray_truncation(gpu, camera.width * camera.height)
+    if secondary:
+        truncation = f"{truncation}; {secondary}" if truncation else secondary
+    return RenderResult(image, stats, timings, list(gpu.log), capped + cut, truncation)
+
+
 class PeelBuffers:
     """Per-viewport state of the peeling passes (``glsl/depthpeel/peel_state.glsl``): ray,
     depth and group records, the output image and the stats counters."""
@@ -285,8 +336,7 @@ class DepthPeelingRenderer(SceneRenderer):
                 result.log += regrow_log
                 report_truncation(result, self.options)
                 return result
-            # A power of two: few distinct PEEL_GROUP_CAPACITY programs get compiled.
-            grown = 1 << math.ceil(math.log2(largest))
+            grown = grown_capacity(largest)
             regrow_log.append(f"{result.stats['group_overflow_pixels']} pixel layers had more than {self.group_capacity} "
                               f"coincident fragments (largest group {largest}); group records grown to {grown}, "
                               "frame repeated")
@@ -296,32 +346,11 @@ class DepthPeelingRenderer(SceneRenderer):
 
     def _frame(self, camera: Camera) -> RenderResult:
         """One frame with the current group records (the caller repeats it when a group outgrew them)."""
-        ctx = self.glctx.ctx
         options = self.options
         t0 = time.perf_counter()
         buffers = self._buffers_for(camera)
         buffers.reset()
-        lights = ctx.buffer(light_records(self.gpu.scene, camera))
-        if self.gpu.bvh is not None:
-            self.gpu.bvh.reset_stats()
-        fragments = self.count_pass.run(self.gpu, camera, buffers)
-        t_count = time.perf_counter() - t0
-        t_peel = t_layers = 0.0
-        peel_passes = 0
-        behind = fragments
-        try:
-            while behind > 0 and peel_passes < options.max_layers:
-                t1 = time.perf_counter()
-                behind = self.peel_pass.run(self.gpu, camera, buffers)
-                peel_passes += 1
-                t2 = time.perf_counter()
-                self.layer_pass.run(self.gpu, camera, options, buffers, lights, first=peel_passes == 1,
-                                    last=peel_passes == options.max_layers)
-                ctx.finish()
-                t_peel += t2 - t1
-                t_layers += time.perf_counter() - t2
-        finally:
-            lights.release()
+        fragments, peel_passes, t_count, t_peel, t_layers = peel_layers(self, camera, buffers, options.max_layers, t0)
         if peel_passes:
             image = buffers.read_image()
             pass_stats = buffers.read_stats()
@@ -330,30 +359,13 @@ class DepthPeelingRenderer(SceneRenderer):
             pass_stats = {"samples": 0, "group_overflow_pixels": 0, "capped_pixels": 0, "layers": 0, "fragments_crossed": 0,
                           "largest_group": 0}
         total = time.perf_counter() - t0
-        stats = {
-            "fragments": fragments,
-            **pass_stats,
-            "group_capacity": buffers.group_capacity,
-            "peel_passes": peel_passes,
-            "geometry_passes": peel_passes + 1,
-            "layer_cap_reached": pass_stats["capped_pixels"] > 0,
-            "max_layers": int(options.max_layers),
-            "triangles": self.gpu.triangle_count,
-            "peel_state_bytes": buffers.nbytes,
-            **{f"{k}_bytes": v for k, v in self.gpu.memory_bytes().items()},
-        }
-        timings = {"count": t_count * 1e3, "peel": t_peel * 1e3, "layers": t_layers * 1e3, "total": total * 1e3,
-                   "scene_build": self.gpu.build_seconds * 1e3}
-        truncation = None
-        if pass_stats["capped_pixels"]:
-            truncation = (f"layer cap reached: {pass_stats['capped_pixels']} of {camera.width * camera.height} pixels still "
-                          f"had fragments behind layer {options.max_layers} (RenderOptions.max_layers); their far part "
-                          "is missing from the image (raise max_layers, or truncation='error' to refuse such frames)")
-        # Secondary rays that lost hits, counted per layer invocation (a pixel may count once per layer).
-        cut, secondary = secondary_ray_truncation(self.gpu, camera.width * camera.height)
-        if secondary:
-            truncation = f"{truncation}; {secondary}" if truncation else secondary
-        return RenderResult(image, stats, timings, list(self.gpu.log), pass_stats["capped_pixels"] + cut, truncation)
+        stats = {"fragments": fragments, **pass_stats, "group_capacity": buffers.group_capacity,
+                 "peel_passes": peel_passes, "geometry_passes": peel_passes + 1}
+        timings = {"count": t_count * 1e3, "peel": t_peel * 1e3, "layers": t_layers * 1e3, "total": total * 1e3}
+        cap = (f"layer cap reached: {pass_stats['capped_pixels']} of {camera.width * camera.height} pixels still "
+               f"had fragments behind layer {options.max_layers} (RenderOptions.max_layers); their far part "
+               "is missing from the image (raise max_layers, or truncation='error' to refuse such frames)")
+        return peel_result(self, camera, buffers, image, stats, timings, cap)
 
     def shader_source(self, camera: Camera) -> str:
         """The final GLSL of the layer kernel for this scene and camera."""

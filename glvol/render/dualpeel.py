@@ -45,7 +45,6 @@ does (``truncated_pixels``, ``stats["capped_pixels"]``, ``stats["layer_cap_reach
 """
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -56,12 +55,12 @@ from ..gl.context import GLContext
 from ..gl.uniforms import set_uniforms
 from ..scene.camera import Camera
 from ..scene.scene import Scene
-from .depthpeel import INITIAL_GROUP_CAPACITY, MAX_GROUP_REGROWS, PeelLayerPass, peel_group_bytes, peel_ray_bytes
+from .depthpeel import (INITIAL_GROUP_CAPACITY, MAX_GROUP_REGROWS, PeelLayerPass, grown_capacity, peel_group_bytes,
+                        peel_layers, peel_ray_bytes, peel_result)
 from .gpu_scene import GpuScene
 from .options import RenderOptions
-from .records import light_records
 from .scene_renderer import (RenderResult, SceneRenderer, bind_scene_resources, rasterize_leaves, report_truncation,
-                             secondary_ray_truncation, segment_uniforms)
+                             segment_uniforms)
 
 #: Back fragments a pixel's back stack holds in the first frame (DUAL_BACK_CAPACITY); grown on demand.
 INITIAL_BACK_CAPACITY = 16
@@ -195,11 +194,6 @@ class DualLayerPass:
         self.glctx.ctx.memory_barrier()
 
 
-def _grown(largest: int) -> int:
-    """A power of two: few distinct capacity programs get compiled."""
-    return 1 << math.ceil(math.log2(largest))
-
-
 class DualDepthPeelingRenderer(SceneRenderer):
     """Multi-volume polyhedral ray casting by dual depth peeling (Bavoil & Myers 2008; the thesis
     3.3 baseline in its stronger form).
@@ -255,13 +249,13 @@ class DualDepthPeelingRenderer(SceneRenderer):
                 return result
             if s["group_overflow_pixels"]:
                 group_regrows += 1
-                self.group_capacity = _grown(s["largest_group"])
+                self.group_capacity = grown_capacity(s["largest_group"])
                 log.append(f"{s['group_overflow_pixels']} pixel passes had more than {s['group_capacity']} coincident "
                            f"fragments (largest group {s['largest_group']}); group records grown to "
                            f"{self.group_capacity}, frame repeated")
             if s["back_overflow_pixels"]:
                 back_regrows += 1
-                self.back_capacity = _grown(s["largest_back"])
+                self.back_capacity = grown_capacity(s["largest_back"])
                 log.append(f"{s['back_overflow_pixels']} pixel passes had more than {s['back_capacity']} back fragments "
                            f"(largest {s['largest_back']}); back stacks grown to {self.back_capacity}, frame repeated")
             if group_regrows > MAX_GROUP_REGROWS or back_regrows > MAX_GROUP_REGROWS:
@@ -272,32 +266,12 @@ class DualDepthPeelingRenderer(SceneRenderer):
 
     def _frame(self, camera: Camera) -> RenderResult:
         """One frame with the current capacities (the caller repeats it when one was outgrown)."""
-        ctx = self.glctx.ctx
         options = self.options
         t0 = time.perf_counter()
         buffers = self._buffers_for(camera)
         buffers.reset()
-        lights = ctx.buffer(light_records(self.gpu.scene, camera))
-        if self.gpu.bvh is not None:
-            self.gpu.bvh.reset_stats()
-        fragments = self.count_pass.run(self.gpu, camera, buffers)
-        t_count = time.perf_counter() - t0
-        t_peel = t_layers = 0.0
-        passes, max_passes = 0, dual_passes(options.max_layers)
-        between = fragments
-        try:
-            while between > 0 and passes < max_passes:
-                t1 = time.perf_counter()
-                between = self.peel_pass.run(self.gpu, camera, buffers)
-                passes += 1
-                t2 = time.perf_counter()
-                self.layer_pass.run(self.gpu, camera, options, buffers, lights, first=passes == 1,
-                                    last=passes == max_passes)
-                ctx.finish()
-                t_peel += t2 - t1
-                t_layers += time.perf_counter() - t2
-        finally:
-            lights.release()
+        fragments, passes, t_count, t_peel, t_layers = peel_layers(self, camera, buffers,
+                                                                   dual_passes(options.max_layers), t0)
         if passes:
             image = buffers.read_image()
             pass_stats = buffers.read_stats()
@@ -306,31 +280,14 @@ class DualDepthPeelingRenderer(SceneRenderer):
             pass_stats = {"samples": 0, "group_overflow_pixels": 0, "capped_pixels": 0, "layers": 0, "fragments_crossed": 0,
                           "largest_group": 0, "back_overflow_pixels": 0, "largest_back": 0}
         total = time.perf_counter() - t0
-        stats = {
-            "fragments": fragments,
-            **pass_stats,
-            "group_capacity": buffers.group_capacity,
-            "back_capacity": buffers.back_capacity,
-            "peel_passes": passes,
-            "geometry_passes": passes + 1,
-            "layer_cap_reached": pass_stats["capped_pixels"] > 0,
-            "max_layers": int(options.max_layers),
-            "triangles": self.gpu.triangle_count,
-            "peel_state_bytes": buffers.nbytes,
-            **{f"{k}_bytes": v for k, v in self.gpu.memory_bytes().items()},
-        }
-        timings = {"count": t_count * 1e3, "peel": t_peel * 1e3, "layers": t_layers * 1e3, "total": total * 1e3,
-                   "scene_build": self.gpu.build_seconds * 1e3}
-        truncation = None
-        if pass_stats["capped_pixels"]:
-            truncation = (f"layer cap reached: {pass_stats['capped_pixels']} of {camera.width * camera.height} pixels still "
-                          f"had fragments between their front and back layers after {passes} dual peel passes "
-                          f"({options.max_layers} layers, RenderOptions.max_layers); their far part is missing from the "
-                          "image (raise max_layers, or truncation='error' to refuse such frames)")
-        cut, secondary = secondary_ray_truncation(self.gpu, camera.width * camera.height)
-        if secondary:
-            truncation = f"{truncation}; {secondary}" if truncation else secondary
-        return RenderResult(image, stats, timings, list(self.gpu.log), pass_stats["capped_pixels"] + cut, truncation)
+        stats = {"fragments": fragments, **pass_stats, "group_capacity": buffers.group_capacity,
+                 "back_capacity": buffers.back_capacity, "peel_passes": passes, "geometry_passes": passes + 1}
+        timings = {"count": t_count * 1e3, "peel": t_peel * 1e3, "layers": t_layers * 1e3, "total": total * 1e3}
+        cap = (f"layer cap reached: {pass_stats['capped_pixels']} of {camera.width * camera.height} pixels still "
+               f"had fragments between their front and back layers after {passes} dual peel passes "
+               f"({options.max_layers} layers, RenderOptions.max_layers); their far part is missing from the "
+               "image (raise max_layers, or truncation='error' to refuse such frames)")
+        return peel_result(self, camera, buffers, image, stats, timings, cap)
 
     def shader_source(self, camera: Camera) -> str:
         """The final GLSL of the layer kernel for this scene and camera."""
