@@ -170,6 +170,16 @@ def marked_uniforms(kernel: S.Kernel, differentiate=None) -> tuple:
     return diff
 
 
+def primal_declarations(kernel: S.Kernel) -> list:
+    """The primal's defines, layout, uniforms, constants and buffer blocks, as the emitted kernels
+    (adjoint and tangent) repeat them before their own declarations: lines of GLSL."""
+    out = list(kernel.define_lines) + [kernel.layout_text, ""]
+    out += [u.text for u in kernel.uniforms.values()]
+    out += [c.text for c in kernel.consts.values()]
+    out += [b.text for b in kernel.buffers]
+    return out
+
+
 def output_buffers(kernel: S.Kernel) -> dict:
     """Buffer-block member name -> its block."""
     return {m[1]: b for b in kernel.buffers for m in b.members}
@@ -246,14 +256,7 @@ def build(kernel: S.Kernel, options: ADOptions) -> AdjointKernel:
             "invocation (no reduction)"),
            "// fused loops (no forward traversal): " + (", ".join(f"line {x}" for x in fused) or "none"),
            ""]
-    out += kernel.define_lines
-    out += [kernel.layout_text, ""]
-    for u in kernel.uniforms.values():
-        out.append(u.text)
-    for c in kernel.consts.values():
-        out.append(c.text)
-    for b in kernel.buffers:
-        out.append(b.text)
+    out += primal_declarations(kernel)
     out += ["", "// adjoint seeds and per-work-group gradient partials (glvol.ad)"]
     for n, b in seeds.items():
         out.append(f"layout(std430, binding = {b}) readonly buffer AdSeed_{n} {{ float d_{n}[]; }};")

@@ -34,7 +34,7 @@ import sympy as sp
 from ..errors import ADError
 from . import syntax as S
 from .adjoint import (ADOptions, _all_identifiers, _check_calls, _read_glsl, _reads_diff, marked_uniforms,
-                      output_buffers)
+                      output_buffers, primal_declarations)
 from .emit import _clean
 from .ir import IRAccum, IRAssign, IRBack, IRCall, IRDeclare, IRFor, IRGuard, IRIf, IROutput
 from .lower import Lowerer
@@ -434,14 +434,7 @@ def build_tangent(kernel: S.Kernel, options: TangentOptions):
            "// tangents: " + ", ".join(f"ad_tangent_{n}[index * {directions} + direction] at binding {b}"
                                        for n, b in bindings.items()),
            ""]
-    out += kernel.define_lines
-    out += [kernel.layout_text, ""]
-    for u in kernel.uniforms.values():
-        out.append(u.text)
-    for c in kernel.consts.values():
-        out.append(c.text)
-    for b in kernel.buffers:
-        out.append(b.text)
+    out += primal_declarations(kernel)
     out += ["", "// tangents of the outputs (glvol.ad tangent mode)"]
     for n, b in bindings.items():
         out.append(f"layout(std430, binding = {b}) writeonly buffer AdTangent_{n} {{ float ad_tangent_{n}[]; }};")
