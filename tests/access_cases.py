@@ -59,3 +59,13 @@ def one_point_grid(point) -> access.OutputGrid:
     m = np.eye(4)
     m[:3, 3] = point
     return access.OutputGrid((1, 1, 1), m, np.asarray(point, dtype=np.float64), 0.0)
+
+
+def two_blockers() -> access.AccessCase:
+    """Fig. 6.4: two vulnerable balls on the +x axis between a ball target and the far side of the ROI."""
+    shape = (60, 20, 20)
+    m = grid(shape, 0.5, (12.0, 0, 0))
+    mask = ball(shape, m, (6.0, 0, 0), 2.0) | ball(shape, m, (13.0, 0, 0), 2.0)
+    blocker = access.blocker_from_mask(mask, 2, name="balls", world_from_voxel=m)
+    return access.prepare(ball_target((0, 0, 0), 2.0, spacing=0.5), [blocker], margin_mm=0.0,
+                          grid=access.output_grid((11.0, 0, 0), 11.0, 2.75))

@@ -29,7 +29,7 @@ from glvol.access import chunks, classes, gpu, reference, refine
 from glvol.gl import layout
 from glvol.gl.shader import GLSL_ROOT, assemble
 
-from access_cases import ball, ball_blocker, ball_target, grid, one_point_grid, shell
+from access_cases import ball, ball_blocker, ball_target, grid, one_point_grid, shell, two_blockers
 from glslpp import active_source
 
 BLOCKING_MAX, BLOCKING_MEAN = 1e-3, 1e-4
@@ -57,16 +57,6 @@ def shadow_cone():
     blocker = ball_blocker((7.0, 0, 0), 3.0, level=3, shape=(64, 32, 32), spacing=0.25, grid_centre=(3.5, 0, 0))
     return access.prepare(ball_target((0, 0, 0), 0.1, spacing=0.5), [blocker], margin_mm=0.0, roi_radius_mm=14.0,
                           spacing_mm=2.0)
-
-
-def two_blockers():
-    # Fig. 6.4: two vulnerable balls on the +x axis between the target and the far side of the ROI
-    shape = (60, 20, 20)
-    m = grid(shape, 0.5, (12.0, 0, 0))
-    mask = ball(shape, m, (6.0, 0, 0), 2.0) | ball(shape, m, (13.0, 0, 0), 2.0)
-    blocker = access.blocker_from_mask(mask, 2, name="balls", world_from_voxel=m)
-    return access.prepare(ball_target((0, 0, 0), 2.0, spacing=0.5), [blocker], margin_mm=0.0,
-                          grid=access.output_grid((11.0, 0, 0), 11.0, 2.75))
 
 
 def far_blocker_point():

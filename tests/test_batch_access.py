@@ -9,24 +9,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from glvol import access
 from glvol.access import gpu
 from glvol.batch import access_tasks
 from glvol.batch.access_tasks import output_chunks, path_safety_tasks
 from glvol.errors import AccessError
 
-from access_cases import ball, ball_target, grid
+from access_cases import two_blockers
 from test_access_cli import common, label_files  # noqa: F401 (a fixture)
 
 
 @pytest.fixture(scope="module")
 def case():
-    shape = (60, 20, 20)
-    m = grid(shape, 0.5, (12.0, 0, 0))
-    mask = ball(shape, m, (6.0, 0, 0), 2.0) | ball(shape, m, (13.0, 0, 0), 2.0)
-    blocker = access.blocker_from_mask(mask, 2, name="balls", world_from_voxel=m)
-    return access.prepare(ball_target((0, 0, 0), 2.0, spacing=0.5), [blocker], margin_mm=0.0,
-                          grid=access.output_grid((11.0, 0, 0), 11.0, 2.75))
+    return two_blockers()
 
 
 @pytest.fixture(scope="module")
